@@ -1,0 +1,63 @@
+"""The ``bpfsim`` command line: one sub-command per module in :mod:`bpfsim.commands`.
+
+Each command module defines ``add_parser(subparsers)`` (which registers its
+arguments and sets ``func``) and does its work in named steps (load ->
+compute -> write).  ``main(argv)`` returns the exit status; user errors
+(bad files, bad options) print ``bpfsim: error: ...`` and return 2, never a
+traceback.
+"""
+
+from __future__ import annotations
+
+import argparse
+import importlib
+import sys
+
+#: sub-command name -> module under bpfsim.commands
+COMMANDS = {
+    "mocap": "mocap",
+    "generate": "generate",
+    "contact-sheet": "contact_sheet",
+    "train": "train",
+    "track": "track",
+    "inspect": "inspect",
+    "compare": "compare",
+    "experiment": "experiment",
+    "demo": "demo",
+}
+
+
+class UserError(Exception):
+    """An error caused by the user's input; printed without a traceback."""
+
+
+def build_parser() -> argparse.ArgumentParser:
+    parser = argparse.ArgumentParser(prog="bpfsim", description=__doc__.splitlines()[0])
+    sub = parser.add_subparsers(dest="command", required=True)
+    for name, module in COMMANDS.items():
+        try:
+            mod = importlib.import_module(f"bpfsim.commands.{module}")
+        except ModuleNotFoundError as exc:
+            if exc.name != f"bpfsim.commands.{module}":
+                raise
+            continue  # command not built yet
+        mod.add_parser(sub)
+    return parser
+
+
+def main(argv: list[str] | None = None) -> int:
+    parser = build_parser()
+    args = parser.parse_args(argv)
+    try:
+        return int(args.func(args) or 0)
+    except (UserError, ValueError, FileNotFoundError, IsADirectoryError, PermissionError) as exc:
+        # ValueError covers MocapError, scene and calibration errors, which name file and line.
+        print(f"bpfsim: error: {exc}", file=sys.stderr)
+        return 2
+    except KeyboardInterrupt:
+        print("bpfsim: interrupted", file=sys.stderr)
+        return 130
+
+
+if __name__ == "__main__":
+    sys.exit(main())

@@ -1,0 +1,55 @@
+"""``bpfsim mocap show CLIP``: what a MoCap clip holds and how well the cone body fits it."""
+
+from __future__ import annotations
+
+import json
+from pathlib import Path
+
+
+def add_parser(sub) -> None:
+    p = sub.add_parser("mocap", help="inspect MoCap clips")
+    msub = p.add_subparsers(dest="mocap_command", required=True)
+    show = msub.add_parser("show", help="summary and representation floor of a clip (ASF/AMC or BVH)")
+    show.add_argument("clip", type=Path, help="an .amc (its subject's .asf is found beside it) or .bvh file")
+    show.add_argument("--asf", type=Path, default=None, help="skeleton to read an AMC with")
+    show.add_argument("--fps", type=float, default=None, help="resample to this rate first (Hz)")
+    show.add_argument("--json", action="store_true", help="print one JSON object")
+    show.set_defaults(func=run_show)
+
+
+def clip_summary(clip_path: Path, asf: Path | None = None, fps: float | None = None) -> dict:
+    """Load a clip, skip glitch frames, and measure the 31-D representation floor."""
+    from bpfsim.bodyfit import representation_floor
+    from bpfsim.mocap import first_clean_frame, load_clip
+
+    clip = load_clip(clip_path, asf=asf)
+    first = first_clean_frame(clip)
+    clip = clip.slice(first, clip.n_frames)
+    if fps is not None:
+        clip = clip.resample(fps)
+    floor = representation_floor(clip)
+    return {
+        "file": str(clip_path),
+        "subject": clip.subject,
+        "frames": int(clip.n_frames),
+        "skipped_frames": int(first),
+        "fps": float(clip.fps),
+        "duration_s": float(clip.duration_s),
+        "floor_mean_mm": round(floor["mean_mm"], 2),
+        "floor_max_mm": round(floor["max_mm"], 2),
+    }
+
+
+def run_show(args) -> int:
+    s = clip_summary(args.clip, args.asf, args.fps)
+    if args.json:
+        print(json.dumps(s))
+        return 0
+    print(f"clip        {s['file']}")
+    print(f"subject     {s['subject']}")
+    print(f"frames      {s['frames']}" + (f" (skipped {s['skipped_frames']} glitch frames at the start)" if s["skipped_frames"] else ""))
+    print(f"frame rate  {s['fps']:g} Hz")
+    print(f"duration    {s['duration_s']:.2f} s")
+    print(f"floor       {s['floor_mean_mm']:.1f} mm mean, {s['floor_max_mm']:.1f} mm max "
+          "(15 MoCap joint centres vs FK of the fitted 31-D configuration)")
+    return 0

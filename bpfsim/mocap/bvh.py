@@ -1,0 +1,279 @@
+"""BVH (Biovision hierarchy) reader and writer for :class:`~bpfsim.mocap.clip.Clip`.
+
+BVH semantics, which match a Clip's exactly:
+
+* ``OFFSET`` is the joint's rest position relative to its parent, in file units; it is
+  multiplied by ``length_scale`` to get metres (default 0.01: the file is in cm).
+* A joint's rotation channels, read left to right, are *intrinsic* Euler angles in
+  degrees: ``CHANNELS 3 Zrotation Xrotation Yrotation`` is ``L = Rz @ Rx @ Ry``
+  (scipy ``from_euler("ZXY", ...)``). Any order, and fewer than three axes, is read.
+* Only the root may have position channels; they give the root position directly
+  (they replace, not add to, the root ``OFFSET``; an axis without a channel keeps the
+  OFFSET value). Position channels on another joint are an error.
+* ``End Site`` blocks become joints named ``<parent>_end`` with identity rotation.
+* ``Frame Time`` gives ``fps = 1 / frame_time``, snapped to the nearest integer when
+  within a relative 1e-4 (``0.008333`` -> 120).
+
+:func:`write_bvh` writes the root with ``Xposition Yposition Zposition Zrotation
+Xrotation Yrotation`` and every other joint with ``Zrotation Xrotation Yrotation``;
+childless identity-rotation joints named ``<parent>_end`` become ``End Site`` so that
+read -> write -> read keeps names and joint order (for depth-first clips, such as
+those from :func:`~bpfsim.mocap.amc.read_amc`).
+"""
+
+from __future__ import annotations
+
+import os
+import tempfile
+import warnings
+from pathlib import Path
+
+import numpy as np
+from scipy.spatial.transform import Rotation
+
+from .amc import _subject
+from .clip import Clip, MocapError
+
+__all__ = ["read_bvh", "write_bvh"]
+
+_CHANNELS = {f"{a}{k}".lower(): (a.upper(), k) for a in "XYZ" for k in ("position", "rotation")}
+
+
+def read_bvh(path, length_scale: float = 0.01) -> Clip:
+    """Read a BVH file.
+
+    Parameters
+    ----------
+    path : str or os.PathLike
+        BVH file.
+    length_scale : float, optional
+        Metres per file length unit (default 0.01: centimetres).
+
+    Returns
+    -------
+    Clip
+        Joints in file order (depth first); ``first_frame`` 1; ``fps`` from
+        ``Frame Time``; ``subject`` from a CMU-style file name (``16_15.bvh`` -> ``"16"``).
+
+    Raises
+    ------
+    MocapError
+        ``"PATH:LINE: ..."``: bad structure or keyword; a ``CHANNELS`` count that differs
+        from the number of names listed; unknown channel names; position channels on a
+        non-root joint; ``"frame K has N values, expected M (sum of CHANNELS)"``; fewer or
+        more frame lines than ``Frames:`` says; a value that is not a finite number.
+    """
+    path = Path(path)
+    lines = path.read_text(encoding="latin-1").splitlines()
+    last = max(len(lines), 1)
+    mline = next((n for n, raw in enumerate(lines, 1) if raw.strip().upper() == "MOTION"), None)
+    if mline is None:
+        raise MocapError(path, last, "no MOTION line")
+    toks = [(t, n) for n, raw in enumerate(lines[:mline - 1], 1) for t in raw.split()]
+    toks.append(("MOTION", mline))
+    motion, pos = len(toks) - 1, 0
+
+    def take(expect: str | None = None, what: str = "more") -> tuple[str, int]:
+        nonlocal pos
+        if pos >= motion:
+            raise MocapError(path, toks[motion][1], f"hierarchy ends early (expected {expect or what})")
+        t, n = toks[pos]
+        pos += 1
+        if expect is not None and t.upper() != expect.upper():
+            raise MocapError(path, n, f"expected {expect!r}, found {t!r}")
+        return t, n
+
+    def number(what: str) -> float:
+        t, n = take()
+        try:
+            v = float(t)
+        except ValueError:
+            raise MocapError(path, n, f"{what}: {t!r} is not a number") from None
+        if not np.isfinite(v):
+            raise MocapError(path, n, f"{what}: {t!r} is not finite")
+        return v
+
+    names, parents, offsets, channels = [], [], [], []
+
+    def block(name: str, parent: int, line: int, end_site: bool = False) -> None:
+        j = len(names)
+        if name in names:
+            if not end_site:
+                raise MocapError(path, line, f"joint name {name!r} is used twice")
+            name = f"{name}_{j}"
+        names.append(name), parents.append(parent), offsets.append(None), channels.append([])
+        take("{")
+        while True:
+            t, n = take(what="'}' or a keyword")
+            key = t.upper()
+            if key == "}":
+                break
+            if key == "OFFSET":
+                offsets[j] = [number("OFFSET") for _ in range(3)]
+            elif key == "CHANNELS" and not end_site:
+                count = number("CHANNELS count")
+                listed = []
+                while pos < motion and toks[pos][1] == n:
+                    listed.append(take()[0])
+                if count != len(listed):
+                    raise MocapError(path, n, f"joint {name!r}: CHANNELS says {count:g} but lists "
+                                     f"{len(listed)} names ({' '.join(listed)})")
+                bad = [c for c in listed if c.lower() not in _CHANNELS]
+                if bad or len({c.lower() for c in listed}) != len(listed):
+                    raise MocapError(path, n, f"joint {name!r}: bad or repeated channel names {' '.join(bad or listed)}")
+                chans = [_CHANNELS[c.lower()] for c in listed]
+                if parent >= 0 and any(k == "position" for _, k in chans):
+                    raise MocapError(path, n, f"joint {name!r} has position channels; only the root may")
+                channels[j] = chans
+            elif key == "JOINT" and not end_site:
+                child, cn = take()
+                block(child, j, cn)
+            elif key == "END" and not end_site:
+                take("Site")
+                block(f"{name}_end", j, n, end_site=True)
+            else:
+                raise MocapError(path, n, f"unexpected {t!r} in {'End Site' if end_site else 'joint ' + repr(name)}")
+        if offsets[j] is None:
+            raise MocapError(path, line, f"joint {name!r} has no OFFSET")
+
+    take("HIERARCHY")
+    _, n0 = take("ROOT")
+    root, _ = take()
+    block(root, -1, n0)
+    if pos != motion:
+        raise MocapError(path, toks[pos][1], f"unexpected {toks[pos][0]!r} after the root joint")
+
+    # MOTION header: "Frames: N" and "Frame Time: t" on the next two lines
+    head = {}
+    for n in (mline + 1, mline + 2):
+        words = lines[n - 1].split() if n <= len(lines) else []
+        key = " ".join(words[:-1]).lower()
+        if key not in ("frames:", "frame time:") or len(words) < 2:
+            raise MocapError(path, min(n, last), "expected 'Frames: N' then 'Frame Time: SECONDS' after MOTION")
+        try:
+            head[key] = float(words[-1])
+        except ValueError:
+            raise MocapError(path, n, f"{words[-1]!r} is not a number") from None
+    n_frames, frame_time = int(head["frames:"]), head["frame time:"]
+    if n_frames < 1 or n_frames != head["frames:"] or not frame_time > 0:
+        raise MocapError(path, mline + 1, "need Frames >= 1 and Frame Time > 0")
+
+    M = sum(len(c) for c in channels)
+    values, k = [], 0
+    for n in range(mline + 3, len(lines) + 1):
+        row = lines[n - 1].split()
+        if not row:
+            continue
+        k += 1
+        if k > n_frames:
+            raise MocapError(path, n, f"more frame lines than 'Frames: {n_frames}'")
+        if len(row) != M:
+            raise MocapError(path, n, f"frame {k} has {len(row)} values, expected {M} (sum of CHANNELS)")
+        values.append((n, row))
+    if k < n_frames:
+        raise MocapError(path, last, f"file ends after {k} of {n_frames} frames (truncated?)")
+    try:
+        data = np.array([r for _, r in values], dtype=float).reshape(n_frames, M)
+        if not np.all(np.isfinite(data)):
+            raise ValueError
+    except ValueError:
+        for f, (n, row) in enumerate(values):
+            for v in row:
+                try:
+                    ok = np.isfinite(float(v))
+                except ValueError:
+                    ok = False
+                if not ok:
+                    raise MocapError(path, n, f"frame {f + 1}: {v!r} is not a finite number") from None
+
+    J = len(names)
+    offsets = np.array(offsets) * length_scale
+    quat = np.zeros((n_frames, J, 4))
+    quat[..., 3] = 1.0
+    trans = np.repeat(offsets[:1], n_frames, axis=0)
+    col = 0
+    for j, chans in enumerate(channels):
+        rot = [(a, col + i) for i, (a, kind) in enumerate(chans) if kind == "rotation"]
+        for i, (a, kind) in enumerate(chans):
+            if kind == "position":
+                trans[:, "XYZ".index(a)] = data[:, col + i] * length_scale
+        if rot:
+            seq = "".join(a for a, _ in rot)
+            quat[:, j] = Rotation.from_euler(seq, data[:, [c for _, c in rot]], degrees=True).as_quat()
+        col += len(chans)
+    fps = 1.0 / frame_time
+    if abs(fps - round(fps)) <= 1e-4 * fps:
+        fps = float(round(fps))
+    return Clip(names=tuple(names), parents=tuple(parents), offsets=offsets, rotations=quat,
+                root_translation=trans, fps=fps, source=str(path), subject=_subject(path))
+
+
+def write_bvh(clip: Clip, path, length_scale: float = 0.01) -> None:
+    """Write ``clip`` as BVH, atomically.
+
+    Parameters
+    ----------
+    clip : Clip
+        Motion to write.
+    path : str or os.PathLike
+        Destination. The file is written to a temporary file in the same folder and
+        moved into place with ``os.replace`` only when complete, so a failure leaves
+        any existing file untouched and nothing half-written.
+    length_scale : float, optional
+        Metres per file unit: offsets and root positions are divided by it (default 0.01,
+        centimetres).
+
+    Notes
+    -----
+    Joints are written depth first (children in index order). Rotations are ZXY
+    intrinsic Euler angles in degrees; near gimbal lock the angle split is arbitrary
+    but the rotation is exact to the printed precision (1e-6 deg, 1e-6 file units).
+    """
+    path = Path(path)
+    F = clip.n_frames
+    kids = [clip.children(j) for j in range(clip.n_joints)]
+    ident = np.all(np.abs(np.abs(clip.rotations[..., 3]) - 1.0) < 1e-12, axis=0)
+
+    def is_end(j: int) -> bool:
+        return (j > 0 and not kids[j] and ident[j]
+                and clip.names[j] == f"{clip.names[clip.parents[j]]}_end")
+
+    out, cols = ["HIERARCHY"], []
+    with warnings.catch_warnings():
+        warnings.filterwarnings("ignore", message=".*[Gg]imbal.*")
+
+        def emit(j: int, depth: int) -> None:
+            tab = "\t" * depth
+            off = " ".join(f"{v:.6f}" for v in np.round(clip.offsets[j] / length_scale, 6) + 0.0)
+            if is_end(j):
+                out.extend([f"{tab}End Site", f"{tab}{{", f"{tab}\tOFFSET {off}", f"{tab}}}"])
+                return
+            out.extend([f"{tab}{'ROOT' if j == 0 else 'JOINT'} {clip.names[j]}", f"{tab}{{", f"{tab}\tOFFSET {off}"])
+            rot = "Zrotation Xrotation Yrotation"
+            if j == 0:
+                out.append(f"{tab}\tCHANNELS 6 Xposition Yposition Zposition {rot}")
+                cols.append(clip.root_translation / length_scale)
+            else:
+                out.append(f"{tab}\tCHANNELS 3 {rot}")
+            cols.append(Rotation.from_quat(clip.rotations[:, j]).as_euler("ZXY", degrees=True))
+            for c in kids[j]:
+                emit(c, depth + 1)
+            out.append(f"{tab}}}")
+
+        emit(0, 0)
+    out += ["MOTION", f"Frames: {F}", f"Frame Time: {1.0 / clip.fps:.10g}"]
+    data = np.round(np.concatenate(cols, axis=1), 6) + 0.0  # + 0.0: no "-0.000000"
+
+    fd, tmp = tempfile.mkstemp(prefix=f".{path.name}.", suffix=".tmp", dir=path.parent)
+    try:
+        with os.fdopen(fd, "w", newline="\n") as fh:
+            fh.write("\n".join(out) + "\n")
+            np.savetxt(fh, data, fmt="%.6f", delimiter=" ")
+        os.chmod(tmp, 0o644)
+        os.replace(tmp, path)
+    except BaseException:
+        try:
+            os.unlink(tmp)
+        except FileNotFoundError:
+            pass
+        raise

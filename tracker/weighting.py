@@ -1,0 +1,214 @@
+"""The weighting function: how well a cone body explains the image evidence.
+
+The contract (STYLE rule 3) is one pure function::
+
+    loglik = log_weights(model, x, evidence)     # (N, 31) -> (N,) float64
+
+It never mutates its inputs and gives ``-inf`` (never NaN) for impossible
+poses: intersecting non-adjacent cones, or angles outside
+:data:`tracker.body.LIMITS`.
+
+Evidence
+--------
+:class:`Evidence` holds, for C calibrated cameras, a foreground
+**silhouette** ``S`` and a smoothed **edge map** ``E`` per camera, both
+scaled to [0, 1] (1 = foreground / on an edge).  It stores them as *cost*
+maps so that a lookup is the whole per-sample work.
+
+The error measures (Deutscher & Reid, IJCV 2005, and PARSEC bodytrack)
+---------------------------------------------------------------------
+For each particle, each cone and each camera, sample points are placed on
+the cone in 3-D and projected with the full camera model (lens distortion
+included):
+
+* **edge samples** along the cone's two occluding contours, the lines of
+  the surface where it turns away from that camera:
+  ``c(s) +- r(s) e``, with ``c(s)`` the axis point at fraction s, ``r(s)``
+  the radius there, and ``e`` the unit vector perpendicular to both the axis
+  and the line of sight;
+* **silhouette samples** on the cone's visible cross-section:
+  ``c(s) + u r(s) e`` for a small grid of s and u in (-1, 1).
+
+With ``p`` the value looked up at the nearest pixel, camera c contributes::
+
+    edge_c = mean over edge samples of (1 - E(p))^2
+    sil_c  = mean over silhouette samples of (1 - S(p))^2
+
+and the weight is ``w = exp(-sum_c (edge_c + sil_c))``, i.e.
+``loglik = -sum_c (edge_c + sil_c)``.  Samples that fall outside an image,
+or behind a camera, are skipped (left out of the means); a camera that sees
+no sample of the body contributes 0.
+
+Everything is vectorised over particles x cameras x sample points: one call
+is a few array operations on ``(C, N, 10, K)`` stacks.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+from tracker import body as B
+from tracker.camera import Camera
+
+__all__ = ["Evidence", "SamplePattern", "log_weights", "errors"]
+
+
+@dataclass(frozen=True)
+class SamplePattern:
+    """Where on each cone the samples go.
+
+    Attributes
+    ----------
+    edge_s : (Ke,) ndarray
+        Fractions along the axis of the edge samples (each used on both sides).
+    sil_s : (Ks,) ndarray
+        Fractions along the axis of the silhouette sample rows.
+    sil_u : (Ku,) ndarray
+        Offsets across the cone, in units of the local radius.
+    """
+
+    edge_s: np.ndarray
+    sil_s: np.ndarray
+    sil_u: np.ndarray
+
+    @classmethod
+    def default(cls, n_edge: int = 10, n_rows: int = 6, n_across: int = 3) -> "SamplePattern":
+        """Evenly spaced samples; ~900 edge and ~700 silhouette samples per particle over 4 cameras."""
+        edge_s = (np.arange(n_edge) + 0.5) / n_edge
+        sil_s = (np.arange(n_rows) + 0.5) / n_rows
+        sil_u = np.linspace(-1.0, 1.0, n_across + 2)[1:-1]
+        return cls(edge_s, sil_s, sil_u)
+
+
+class Evidence:
+    """Silhouettes and edge maps of one frame from C calibrated cameras.
+
+    Parameters
+    ----------
+    cameras : list of Camera
+    silhouettes : (C, H, W) array
+        Foreground masks: bool, or uint8 with 255 = foreground.
+    edges : (C, H, W) array
+        Smoothed edge maps: float in [0, 1], or uint8 with 255 = on an edge.
+
+    All cameras must share one image size (H, W).
+    """
+
+    def __init__(self, cameras: list[Camera], silhouettes: np.ndarray, edges: np.ndarray):
+        sil, edg = np.asarray(silhouettes), np.asarray(edges)
+        C = len(cameras)
+        if C == 0:
+            raise ValueError("Evidence: need at least one camera")
+        H, W = cameras[0].height, cameras[0].width
+        for name, a in (("silhouettes", sil), ("edges", edg)):
+            if a.shape != (C, H, W):
+                raise ValueError(f"Evidence: {name} must have shape {(C, H, W)} (cameras, height, width), got {a.shape}")
+        if any((c.height, c.width) != (H, W) for c in cameras):
+            raise ValueError("Evidence: all cameras must have the same image size")
+        self.cameras = list(cameras)
+        self.shape = (C, H, W)
+        s = sil.astype(np.float32) / (255.0 if sil.dtype == np.uint8 else 1.0)
+        e = edg.astype(np.float32) / (255.0 if edg.dtype == np.uint8 else 1.0)
+        # flat cost maps with one spare cell at the end for out-of-image samples
+        self.sil_cost = np.append(((1.0 - s) ** 2).ravel(), 0.0).astype(np.float32)
+        self.edge_cost = np.append(((1.0 - e) ** 2).ravel(), 0.0).astype(np.float32)
+        self.R = np.stack([c.R for c in cameras])
+        self.t = np.stack([c.t for c in cameras])
+        self.K = np.stack([c.K for c in cameras])
+        self.dist = np.stack([c.dist for c in cameras])
+        self.centres = np.stack([c.centre for c in cameras])
+
+    def project(self, X: np.ndarray):
+        """Project per-camera points ``X`` (C, ..., 3) m -> flat pixel index (C, ...) int.
+
+        Out-of-image or behind-camera points get the index of the spare cell
+        (``C*H*W``), whose cost is 0 and which is not counted.
+        """
+        C, H, W = self.shape
+        sh = X.shape
+        Xf = X.reshape(C, -1, 3)
+        Xc = np.einsum("cij,cmj->cmi", self.R, Xf) + self.t[:, None, :]
+        z = Xc[..., 2]
+        zs = np.where(z > 1e-6, z, 1e-6)
+        x, y = Xc[..., 0] / zs, Xc[..., 1] / zs
+        k1, k2, p1, p2, k3 = (self.dist[:, i, None] for i in range(5))
+        r2 = x * x + y * y
+        radial = 1.0 + r2 * (k1 + r2 * (k2 + r2 * k3))
+        xd = x * radial + 2 * p1 * x * y + p2 * (r2 + 2 * x * x)
+        yd = y * radial + p1 * (r2 + 2 * y * y) + 2 * p2 * x * y
+        K = self.K
+        u = K[:, 0, 0, None] * xd + K[:, 0, 1, None] * yd + K[:, 0, 2, None]
+        v = K[:, 1, 1, None] * yd + K[:, 1, 2, None]
+        ui = np.rint(u).astype(np.int64)
+        vi = np.rint(v).astype(np.int64)
+        ok = (z > 1e-6) & (ui >= 0) & (ui < W) & (vi >= 0) & (vi < H)
+        idx = np.where(ok, (np.arange(C)[:, None] * H + vi) * W + ui, C * H * W)
+        return idx.reshape(sh[:-1]), ok.reshape(sh[:-1])
+
+
+def _sample_points(model: B.BodyModel, pose: B.Pose, centres: np.ndarray, pattern: SamplePattern):
+    """3-D edge and silhouette samples per camera.
+
+    Returns
+    -------
+    edge : (C, N, 10, 2*Ke, 3) ndarray, m
+    sil : (C, N, 10, Ks*Ku, 3) ndarray, m
+    """
+    a, b = pose.start, pose.end                     # (N, 10, 3)
+    d = b - a
+    mid = 0.5 * (a + b)
+    view = centres[:, None, None, :] - mid[None]      # (C, N, 10, 3)
+    e = np.cross(d[None], view)
+    e /= np.maximum(np.linalg.norm(e, axis=-1, keepdims=True), 1e-12)
+    r0, r1 = model.radii[:, 0], model.radii[:, 1]
+
+    def axis_points(s):
+        c = a[:, :, None, :] + d[:, :, None, :] * s[None, None, :, None]        # (N, 10, K, 3)
+        r = r0[:, None] + (r1 - r0)[:, None] * s[None, :]                       # (10, K)
+        return c, r
+
+    c, r = axis_points(pattern.edge_s)
+    off = e[:, :, :, None, :] * r[None, None, :, :, None]                       # (C, N, 10, Ke, 3)
+    edge = np.concatenate([c[None] + off, c[None] - off], axis=3)
+    c, r = axis_points(pattern.sil_s)
+    ru = (r[:, :, None] * pattern.sil_u[None, None, :]).reshape(r.shape[0], -1)  # (10, Ks*Ku)
+    c = np.repeat(c, pattern.sil_u.size, axis=2)
+    sil = c[None] + e[:, :, :, None, :] * ru[None, None, :, :, None]
+    return edge, sil
+
+
+def errors(model: B.BodyModel, x: np.ndarray, evidence: Evidence,
+           pattern: SamplePattern | None = None, pose: B.Pose | None = None):
+    """Per-camera edge and silhouette errors.
+
+    Returns
+    -------
+    edge, sil : (N, C) ndarray
+        The mean squared costs defined in the module docstring, in [0, 1].
+    """
+    pattern = pattern or SamplePattern.default()
+    pose = pose or B.forward(model, x)
+    edge_pts, sil_pts = _sample_points(model, pose, evidence.centres, pattern)
+    C, N = edge_pts.shape[:2]
+    out = []
+    for pts, cost in ((edge_pts, evidence.edge_cost), (sil_pts, evidence.sil_cost)):
+        idx, ok = evidence.project(pts.reshape(C, N, -1, 3))
+        total = cost[idx].sum(axis=-1, dtype=np.float64)
+        n = ok.sum(axis=-1)
+        out.append((total / np.maximum(n, 1)).T)
+    return out[0], out[1]
+
+
+def log_weights(model: B.BodyModel, x: np.ndarray, evidence: Evidence,
+                pattern: SamplePattern | None = None) -> np.ndarray:
+    """Log-weights ``(N,)`` of configurations ``x`` (N, 31); ``-inf`` for impossible poses."""
+    x = np.asarray(x, dtype=float)
+    if x.ndim == 1:
+        x = x[None]
+    pose = B.forward(model, x)
+    edge, sil = errors(model, x, evidence, pattern, pose)
+    ll = -(edge + sil).sum(axis=1)
+    bad = B.intersecting(model, pose=pose) | ~B.within_limits(x)
+    return np.where(bad, -np.inf, ll)
