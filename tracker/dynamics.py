@@ -73,7 +73,8 @@ class GaussianDynamics:
         pass
 
 
-def estimate_P(sequences: list[np.ndarray], floor: float = 1e-8) -> np.ndarray:
+def estimate_P(sequences: list[np.ndarray], floor: float = 1e-8,
+               ground_isotropic: bool = True) -> np.ndarray:
     """Dispersion covariance P from training sequences: second moment of frame-to-frame differences.
 
     The raw second moment ``mean(d d^T)`` rather than the covariance: the
@@ -87,6 +88,12 @@ def estimate_P(sequences: list[np.ndarray], floor: float = 1e-8) -> np.ndarray:
         the tracking frame rate; angles unwrapped over time.
     floor : float
         Added to the diagonal so that P is positive definite.
+    ground_isotropic : bool
+        Treat elements 0 and 1 (the root's x, y translation in the ground
+        plane, m) as one isotropic pair: training subjects walk along
+        whatever direction their capture volume allowed, and a test subject
+        may walk along any other, so only the horizontal speed is learnt, not
+        its direction.
 
     Returns
     -------
@@ -95,4 +102,10 @@ def estimate_P(sequences: list[np.ndarray], floor: float = 1e-8) -> np.ndarray:
     diffs = np.concatenate([np.diff(np.asarray(s, float), axis=0) for s in sequences if len(s) > 1])
     if diffs.shape[0] < 2:
         raise ValueError("estimate_P: need at least 3 frames of training data")
-    return diffs.T @ diffs / diffs.shape[0] + floor * np.eye(diffs.shape[1])
+    P = diffs.T @ diffs / diffs.shape[0]
+    if ground_isotropic and P.shape[0] >= 2:
+        h = 0.5 * (P[0, 0] + P[1, 1])
+        P[:2, :] = 0.0
+        P[:, :2] = 0.0
+        P[0, 0] = P[1, 1] = h
+    return P + floor * np.eye(P.shape[0])

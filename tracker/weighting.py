@@ -12,8 +12,8 @@ Evidence
 --------
 :class:`Evidence` holds, for C calibrated cameras, a foreground
 **silhouette** ``S`` and a smoothed **edge map** ``E`` per camera, both
-scaled to [0, 1] (1 = foreground / on an edge).  It stores them as *cost*
-maps so that a lookup is the whole per-sample work.
+scaled to [0, 1] (1 = foreground / on an edge).  It keeps them as uint8
+maps (0..255) and turns a looked-up value v into a cost through a table.
 
 The error measures (Deutscher & Reid, IJCV 2005, and PARSEC bodytrack)
 ---------------------------------------------------------------------
@@ -82,6 +82,18 @@ class SamplePattern:
         return cls(edge_s, sil_s, sil_u)
 
 
+#: cost of a uint8 map value v: (1 - v/255)^2
+COST_LUT = ((1.0 - np.arange(256) / 255.0) ** 2).astype(np.float64)
+
+
+def _to_u8(a: np.ndarray) -> np.ndarray:
+    if a.dtype == np.uint8:
+        return np.ascontiguousarray(a)
+    if a.dtype == bool:
+        return a.astype(np.uint8) * np.uint8(255)
+    return np.rint(np.clip(a, 0.0, 1.0) * 255.0).astype(np.uint8)
+
+
 class Evidence:
     """Silhouettes and edge maps of one frame from C calibrated cameras.
 
@@ -109,11 +121,10 @@ class Evidence:
             raise ValueError("Evidence: all cameras must have the same image size")
         self.cameras = list(cameras)
         self.shape = (C, H, W)
-        s = sil.astype(np.float32) / (255.0 if sil.dtype == np.uint8 else 1.0)
-        e = edg.astype(np.float32) / (255.0 if edg.dtype == np.uint8 else 1.0)
-        # flat cost maps with one spare cell at the end for out-of-image samples
-        self.sil_cost = np.append(((1.0 - s) ** 2).ravel(), 0.0).astype(np.float32)
-        self.edge_cost = np.append(((1.0 - e) ** 2).ravel(), 0.0).astype(np.float32)
+        # kept as flat uint8 (0..255) views; costs come from a 256-entry table,
+        # so a new frame costs no per-pixel arithmetic
+        self.sil = _to_u8(sil).reshape(-1)
+        self.edge = _to_u8(edg).reshape(-1)
         self.R = np.stack([c.R for c in cameras])
         self.t = np.stack([c.t for c in cameras])
         self.K = np.stack([c.K for c in cameras])
@@ -121,10 +132,9 @@ class Evidence:
         self.centres = np.stack([c.centre for c in cameras])
 
     def project(self, X: np.ndarray):
-        """Project per-camera points ``X`` (C, ..., 3) m -> flat pixel index (C, ...) int.
+        """Project per-camera points ``X`` (C, ..., 3) m -> flat pixel index and in-view mask (C, ...).
 
-        Out-of-image or behind-camera points get the index of the spare cell
-        (``C*H*W``), whose cost is 0 and which is not counted.
+        Out-of-image or behind-camera points get index 0 and ``False``.
         """
         C, H, W = self.shape
         sh = X.shape
@@ -144,7 +154,7 @@ class Evidence:
         ui = np.rint(u).astype(np.int64)
         vi = np.rint(v).astype(np.int64)
         ok = (z > 1e-6) & (ui >= 0) & (ui < W) & (vi >= 0) & (vi < H)
-        idx = np.where(ok, (np.arange(C)[:, None] * H + vi) * W + ui, C * H * W)
+        idx = np.where(ok, (np.arange(C)[:, None] * H + vi) * W + ui, 0)
         return idx.reshape(sh[:-1]), ok.reshape(sh[:-1])
 
 
@@ -188,17 +198,18 @@ def errors(model: B.BodyModel, x: np.ndarray, evidence: Evidence,
     edge, sil : (N, C) ndarray
         The mean squared costs defined in the module docstring, in [0, 1].
     """
+    if _kernel is None:
+        return errors_numpy(model, x, evidence, pattern, pose)
     pattern = pattern or SamplePattern.default()
     pose = pose or B.forward(model, x)
-    edge_pts, sil_pts = _sample_points(model, pose, evidence.centres, pattern)
-    C, N = edge_pts.shape[:2]
-    out = []
-    for pts, cost in ((edge_pts, evidence.edge_cost), (sil_pts, evidence.sil_cost)):
-        idx, ok = evidence.project(pts.reshape(C, N, -1, 3))
-        total = cost[idx].sum(axis=-1, dtype=np.float64)
-        n = ok.sum(axis=-1)
-        out.append((total / np.maximum(n, 1)).T)
-    return out[0], out[1]
+    N = pose.start.shape[0]
+    C, H, W = evidence.shape
+    out_edge, out_sil = np.empty((N, C)), np.empty((N, C))
+    _kernel(np.ascontiguousarray(pose.start), np.ascontiguousarray(pose.end), model.radii,
+            evidence.centres, evidence.R, evidence.t, evidence.K, evidence.dist,
+            pattern.edge_s, pattern.sil_s, pattern.sil_u,
+            evidence.edge, evidence.sil, COST_LUT, H, W, out_edge, out_sil)
+    return out_edge, out_sil
 
 
 def log_weights(model: B.BodyModel, x: np.ndarray, evidence: Evidence,
@@ -212,3 +223,111 @@ def log_weights(model: B.BodyModel, x: np.ndarray, evidence: Evidence,
     ll = -(edge + sil).sum(axis=1)
     bad = B.intersecting(model, pose=pose) | ~B.within_limits(x)
     return np.where(bad, -np.inf, ll)
+
+
+# --- compiled kernel -------------------------------------------------------
+# The NumPy path above builds (C, N, 10, K, 3) temporaries; the kernel below
+# does the same arithmetic point by point without them (about 6x faster at
+# 40 particles x 4 cameras).  ``errors`` and ``errors_numpy`` must agree; a
+# test checks they do.
+
+try:
+    import numba as _nb
+except ImportError:  # pragma: no cover - numba is a declared dependency
+    _nb = None
+
+
+def _kernel_impl(start, end, radii, centres, R, t, K, dist, edge_s, sil_s, sil_u,
+                 edge_map, sil_map, lut, H, W, out_edge, out_sil):
+    N, S = start.shape[0], start.shape[1]
+    C = R.shape[0]
+    for n in _prange(N):
+        for c in range(C):
+            e_sum = 0.0
+            e_cnt = 0
+            s_sum = 0.0
+            s_cnt = 0
+            for g in range(S):
+                ax = end[n, g, 0] - start[n, g, 0]
+                ay = end[n, g, 1] - start[n, g, 1]
+                az = end[n, g, 2] - start[n, g, 2]
+                vx = centres[c, 0] - 0.5 * (start[n, g, 0] + end[n, g, 0])
+                vy = centres[c, 1] - 0.5 * (start[n, g, 1] + end[n, g, 1])
+                vz = centres[c, 2] - 0.5 * (start[n, g, 2] + end[n, g, 2])
+                ex = ay * vz - az * vy
+                ey = az * vx - ax * vz
+                ez = ax * vy - ay * vx
+                en = (ex * ex + ey * ey + ez * ez) ** 0.5
+                if en < 1e-12:
+                    en = 1e-12
+                ex /= en
+                ey /= en
+                ez /= en
+                r0 = radii[g, 0]
+                dr = radii[g, 1] - r0
+                for kind in range(2):
+                    ns = edge_s.shape[0] if kind == 0 else sil_s.shape[0]
+                    nu = 2 if kind == 0 else sil_u.shape[0]
+                    for i in range(ns):
+                        s = edge_s[i] if kind == 0 else sil_s[i]
+                        px0 = start[n, g, 0] + ax * s
+                        py0 = start[n, g, 1] + ay * s
+                        pz0 = start[n, g, 2] + az * s
+                        rad = r0 + dr * s
+                        for j in range(nu):
+                            if kind == 0:
+                                u = 1.0 if j == 0 else -1.0
+                            else:
+                                u = sil_u[j]
+                            px = px0 + ex * rad * u
+                            py = py0 + ey * rad * u
+                            pz = pz0 + ez * rad * u
+                            xc = R[c, 0, 0] * px + R[c, 0, 1] * py + R[c, 0, 2] * pz + t[c, 0]
+                            yc = R[c, 1, 0] * px + R[c, 1, 1] * py + R[c, 1, 2] * pz + t[c, 1]
+                            zc = R[c, 2, 0] * px + R[c, 2, 1] * py + R[c, 2, 2] * pz + t[c, 2]
+                            if zc <= 1e-6:
+                                continue
+                            x = xc / zc
+                            y = yc / zc
+                            r2 = x * x + y * y
+                            radial = 1.0 + r2 * (dist[c, 0] + r2 * (dist[c, 1] + r2 * dist[c, 4]))
+                            xd = x * radial + 2.0 * dist[c, 2] * x * y + dist[c, 3] * (r2 + 2.0 * x * x)
+                            yd = y * radial + dist[c, 2] * (r2 + 2.0 * y * y) + 2.0 * dist[c, 3] * x * y
+                            uu = K[c, 0, 0] * xd + K[c, 0, 1] * yd + K[c, 0, 2]
+                            vv = K[c, 1, 1] * yd + K[c, 1, 2]
+                            ui = int(np.rint(uu))
+                            vi = int(np.rint(vv))
+                            if ui < 0 or ui >= W or vi < 0 or vi >= H:
+                                continue
+                            flat = (c * H + vi) * W + ui
+                            if kind == 0:
+                                e_sum += lut[edge_map[flat]]
+                                e_cnt += 1
+                            else:
+                                s_sum += lut[sil_map[flat]]
+                                s_cnt += 1
+            out_edge[n, c] = e_sum / e_cnt if e_cnt > 0 else 0.0
+            out_sil[n, c] = s_sum / s_cnt if s_cnt > 0 else 0.0
+
+
+if _nb is not None:
+    _prange = _nb.prange
+    _kernel = _nb.njit(parallel=True, cache=True, fastmath=False)(_kernel_impl)
+else:  # pragma: no cover
+    _prange = range
+    _kernel = None
+
+
+def errors_numpy(model, x, evidence, pattern=None, pose=None):
+    """Pure-NumPy reference of :func:`errors` (same results, slower)."""
+    pattern = pattern or SamplePattern.default()
+    pose = pose or B.forward(model, x)
+    edge_pts, sil_pts = _sample_points(model, pose, evidence.centres, pattern)
+    C, N = edge_pts.shape[:2]
+    out = []
+    for pts, m in ((edge_pts, evidence.edge), (sil_pts, evidence.sil)):
+        idx, ok = evidence.project(pts.reshape(C, N, -1, 3))
+        total = np.where(ok, COST_LUT[m[idx]], 0.0).sum(axis=-1)
+        n = ok.sum(axis=-1)
+        out.append((total / np.maximum(n, 1)).T)
+    return out[0], out[1]

@@ -30,3 +30,4 @@ __all__ = [
     "read_bvh", "write_bvh",
     "find_jumps", "first_clean_frame", "joint_speeds",
 ]
+from .splice import SplicedClip, splice  # noqa: E402  (bpfsim.mocap.splice)

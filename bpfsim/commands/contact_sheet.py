@@ -1,0 +1,59 @@
+"""``bpfsim contact-sheet SEQ.mcap --frame K -o sheet.png``: one frame of a sequence at a glance.
+
+Steps: load (frame ``K`` of every camera and its ground truth, :func:`bpfsim.seqio.read_frame`)
+-> project (the ground-truth joint centres with each camera's calibration) -> write
+(:func:`bpfsim.contact.contact_sheet`: per camera a row of image, silhouette and edge map,
+the projected joints drawn on all three).  If the joints fall off the silhouettes, the
+camera convention is broken somewhere.
+"""
+
+from __future__ import annotations
+
+import argparse
+from pathlib import Path
+
+
+def _frame_index(text: str) -> int:
+    try:
+        v = int(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"expected a frame index (integer >= 0), got {text!r}") from None
+    if v < 0:
+        raise argparse.ArgumentTypeError(f"expected a frame index (integer >= 0), got {v}")
+    return v
+
+
+def add_parser(sub) -> None:
+    p = sub.add_parser("contact-sheet", help="PNG of one frame: images, silhouettes, edges, GT joints",
+                       description="Write a PNG of one frame of a sequence: per camera the image, silhouette and "
+                       "edge map, with the ground-truth joints projected onto them.")
+    p.add_argument("sequence", type=Path, help="sequence file (.mcap from bpfsim generate)")
+    p.add_argument("--frame", type=_frame_index, default=0, help="frame index, from 0 (default 0)")
+    p.add_argument("-o", "--output", type=Path, required=True, help="PNG to write")
+    p.add_argument("--no-joints", action="store_true", help="do not draw the ground-truth joints")
+    p.set_defaults(func=run)
+
+
+def run(args) -> int:
+    import numpy as np
+
+    from bpfsim.contact import contact_sheet
+    from bpfsim.seqio import read_frame
+    from tracker.camera import project_all
+
+    fr = read_frame(args.sequence, args.frame)                                   # load
+    uv = None
+    if not args.no_joints:                                                       # project
+        uv, depth = project_all(fr.cameras, fr.gt_joints)
+        uv = np.where((depth > 0)[..., None], uv, np.nan)
+    out = contact_sheet(fr.images, fr.silhouettes, fr.edges, uv, args.output,   # write
+                        labels=[f"{c.name}  frame {fr.index}  {fr.label}" for c in fr.cameras])
+    print(f"wrote {out}: frame {fr.index} ({fr.label}), {len(fr.cameras)} cameras")
+    return 0
+
+
+def main(argv: list[str] | None = None) -> int:
+    """``bpfsim contact-sheet`` on its own: ``main(["SEQ.mcap", "--frame", "3", "-o", "x.png"])``."""
+    from bpfsim.cli import main as cli_main
+
+    return cli_main(["contact-sheet", *(argv or [])])

@@ -1,0 +1,66 @@
+"""``bpfsim generate SCENE.toml -o SEQ.mcap``: render a scene into a sequence file.
+
+Steps: load (parse the scene, build the motion and cameras) -> render (with
+degradations and evidence) -> write (one MCAP, atomically; see :mod:`bpfsim.generate`
+and :mod:`bpfsim.seqio`).  A tqdm progress bar goes to stderr; a one-line summary
+(frames, cameras, size, rate) to stdout.
+"""
+
+from __future__ import annotations
+
+import argparse
+from pathlib import Path
+
+
+def _positive_int(text: str) -> int:
+    try:
+        v = int(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"expected a positive integer, got {text!r}") from None
+    if v < 1:
+        raise argparse.ArgumentTypeError(f"expected a positive integer, got {v}")
+    return v
+
+
+def _count(text: str) -> int:
+    try:
+        v = int(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"expected an integer >= 0, got {text!r}") from None
+    if v < 0:
+        raise argparse.ArgumentTypeError(f"expected an integer >= 0, got {v}")
+    return v
+
+
+def add_parser(sub) -> None:
+    p = sub.add_parser("generate", help="render a scene (TOML) into a sequence (MCAP)",
+                       description="Render a scene (TOML) into a sequence file (MCAP), with a progress bar.")
+    p.add_argument("scene", type=Path, help="scene file (TOML, see bpfsim/scene.py)")
+    p.add_argument("-o", "--output", type=Path, required=True, help="sequence file to write (.mcap)")
+    p.add_argument("--frames", type=_positive_int, default=None, help="only the first N frames")
+    p.add_argument("--workers", type=_count, default=2,
+                   help="threads for degradation, evidence and PNG encoding, overlapping rendering "
+                        "(0: none, all in one thread; default 2)")
+    p.add_argument("--no-progress", action="store_true", help="no progress bar")
+    p.set_defaults(func=run)
+
+
+def run(args) -> int:
+    from bpfsim.generate import GenerateStats, generate
+    from bpfsim.scene import load_scene
+
+    spec = load_scene(args.scene)                                   # load
+    stats = GenerateStats()
+    out = generate(spec, args.output, frames=args.frames, workers=args.workers,   # render -> write
+                   progress=not args.no_progress, stats=stats)
+    size_mb = out.stat().st_size / 1e6
+    print(f"wrote {out}: {stats.frames} frames x {stats.cameras} cameras, {size_mb:.1f} MB, "
+          f"{stats.fps:.1f} frames/s (load {stats.stages['load']:.1f} s)")
+    return 0
+
+
+def main(argv: list[str] | None = None) -> int:
+    """``bpfsim generate`` on its own: ``main(["SCENE.toml", "-o", "SEQ.mcap"])``."""
+    from bpfsim.cli import main as cli_main
+
+    return cli_main(["generate", *(argv or [])])

@@ -1,0 +1,72 @@
+"""``bpfsim track SEQ.mcap --method apf|hmm ... -o RUN.mcap``: run the tracker over a sequence."""
+
+from __future__ import annotations
+
+import json
+import sys
+from pathlib import Path
+
+
+def add_parser(sub) -> None:
+    p = sub.add_parser("track", help="track a sequence file and write a run file")
+    p.add_argument("sequence", type=Path, help="sequence MCAP from 'bpfsim generate'")
+    p.add_argument("--method", choices=["apf", "hmm"], default="apf",
+                   help="standard APF in 31-D, or HMM-guided dispersion (needs --models)")
+    p.add_argument("--models", type=Path, default=None, help="trained activity models ('bpfsim train')")
+    p.add_argument("--particles", type=int, default=40, help="particles per layer")
+    p.add_argument("--layers", type=int, default=5, help="annealing layers R")
+    p.add_argument("--survival", type=float, default=0.5, help="particle survival rate alpha per layer")
+    p.add_argument("--seed", type=int, default=None, help="random seed (drawn and recorded if omitted)")
+    p.add_argument("--frames", type=int, default=None, help="track only the first N frames")
+    p.add_argument("-o", "--output", type=Path, required=True, help="run MCAP to write")
+    p.add_argument("--quiet", action="store_true", help="no progress bar")
+    p.set_defaults(func=run)
+
+
+def run_tracking(sequence_path: Path, output: Path, method: str = "apf", models: Path | None = None,
+                 particles: int = 40, layers: int = 5, survival: float = 0.5, seed: int | None = None,
+                 frames: int | None = None, quiet: bool = True, sequence=None) -> dict:
+    """Load -> track -> write; returns the run summary.  ``sequence`` reuses a loaded one."""
+    import numpy as np
+    from tqdm import tqdm
+
+    from bpfsim.runlog import RunWriter
+    from bpfsim.seqio import read_sequence
+    from bpfsim.tracking import RunConfig, track_sequence
+
+    if seed is None:
+        seed = int(np.random.SeedSequence().entropy % (2**31))
+    config = RunConfig(method=method, particles=particles, layers=layers, survival=survival,
+                       seed=seed, models=str(models) if models else None)
+    seq = sequence if sequence is not None else read_sequence(sequence_path)
+    n = seq.gt_config.shape[0] if frames is None else min(frames, seq.gt_config.shape[0])
+    names = ("apf",) if method == "apf" else tuple(_model_names(models))
+    writer = RunWriter(output, config, seq, names, sequence_path=str(sequence_path))
+    bar = tqdm(total=n, desc=f"track {method} {particles}x{layers}", unit="frame",
+               disable=quiet, file=sys.stderr)
+    try:
+        def on_frame(t, rec):
+            writer.frame(t, rec)
+            bar.update(1)
+        result = track_sequence(seq, config, on_frame=on_frame, stop=n)
+    except BaseException:
+        bar.close()
+        writer.out.close()   # keep what was tracked: readable, marked incomplete
+        raise
+    bar.close()
+    summary = result.summary()
+    writer.close(summary)
+    return summary
+
+
+def _model_names(models):
+    from tracker.activity import ActivityModels
+
+    return ActivityModels.load(models).names
+
+
+def run(args) -> int:
+    summary = run_tracking(args.sequence, args.output, args.method, args.models, args.particles,
+                           args.layers, args.survival, args.seed, args.frames, quiet=args.quiet)
+    print(json.dumps(summary))
+    return 0

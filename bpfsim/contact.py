@@ -1,0 +1,138 @@
+"""Contact sheets: one PNG showing what every camera saw and the evidence drawn from it.
+
+The sheet is a grid with one row per camera and three columns: the RGB
+image, the silhouette (white on black) and the edge map (grey levels), each
+``W x H`` px, separated by a few pixels of mid grey.  When ground-truth
+joints are given, their projections ``joints_uv`` (px, distorted image
+coordinates with pixel centres at integers, as
+:meth:`tracker.camera.Camera.project` returns them) are drawn as small
+circles on all three panels of their camera's row, left-side joints green,
+right-side red, the rest (pelvis, thorax, head) yellow; joints outside the
+image or with non-finite coordinates are skipped.  An optional label per
+row (the camera's name) is printed in the image panel's corner.
+
+Writing is atomic: the PNG is encoded in memory, written to a temporary
+file beside ``path`` and moved into place with :func:`os.replace`.
+"""
+
+from __future__ import annotations
+
+import os
+import tempfile
+from pathlib import Path
+from typing import Sequence
+
+import cv2
+import numpy as np
+
+from tracker.body import JOINTS
+
+__all__ = ["contact_sheet", "contact_sheet_image"]
+
+_GAP = 4
+_GAP_GREY = 128
+_COLOURS_RGB = {"l": (40, 220, 40), "r": (230, 40, 40), "c": (240, 220, 30)}
+
+
+def _joint_colour(name: str) -> tuple:
+    return _COLOURS_RGB[name[0]] if name[0] in "lr" else _COLOURS_RGB["c"]
+
+
+def contact_sheet_image(images: np.ndarray, sils: np.ndarray, edges: np.ndarray,
+                        joints_uv: np.ndarray | None = None, labels: Sequence[str] | None = None,
+                        radius: int = 3) -> np.ndarray:
+    """The contact sheet as an RGB array (see module docs).
+
+    Parameters
+    ----------
+    images : (C, H, W, 3) uint8
+        RGB images.
+    sils : (C, H, W) bool or uint8
+        Silhouettes (non-zero = foreground).
+    edges : (C, H, W) uint8
+        Edge maps.
+    joints_uv : (C, 15, 2) float, optional
+        Projected joint centres, px.
+    labels : sequence of str, optional
+        One per camera.
+    radius : int
+        Joint circle radius, px.
+
+    Returns
+    -------
+    (C * H + (C - 1) * gap, 3 * W + 2 * gap, 3) uint8
+    """
+    images, sils, edges = np.asarray(images), np.asarray(sils), np.asarray(edges)
+    if images.ndim != 4 or images.shape[-1] != 3 or images.dtype != np.uint8:
+        raise ValueError(f"contact_sheet: images must be uint8 (C, H, W, 3), got {images.dtype} {images.shape}")
+    C, H, W = images.shape[:3]
+    if sils.shape != (C, H, W):
+        raise ValueError(f"contact_sheet: sils must have shape {(C, H, W)}, got {sils.shape}")
+    if edges.shape != (C, H, W) or edges.dtype != np.uint8:
+        raise ValueError(f"contact_sheet: edges must be uint8 of shape {(C, H, W)}, got {edges.dtype} {edges.shape}")
+    if joints_uv is not None:
+        joints_uv = np.asarray(joints_uv, dtype=float)
+        if joints_uv.shape != (C, len(JOINTS), 2):
+            raise ValueError(f"contact_sheet: joints_uv must have shape {(C, len(JOINTS), 2)}, got {joints_uv.shape}")
+    if labels is not None and len(labels) != C:
+        raise ValueError(f"contact_sheet: {len(labels)} labels for {C} cameras")
+    sheet = np.full((C * H + (C - 1) * _GAP, 3 * W + 2 * _GAP, 3), _GAP_GREY, np.uint8)
+    for c in range(C):
+        y0 = c * (H + _GAP)
+        panels = [images[c].copy(),
+                  np.repeat(np.where(sils[c] != 0, np.uint8(255), np.uint8(0))[..., None], 3, axis=2),
+                  np.repeat(edges[c][..., None], 3, axis=2)]
+        if joints_uv is not None:
+            for j, name in enumerate(JOINTS):
+                u, v = joints_uv[c, j]
+                if not (np.isfinite(u) and np.isfinite(v)) or not (-0.5 <= u < W - 0.5 and -0.5 <= v < H - 0.5):
+                    continue
+                centre = (int(round(u * 16)), int(round(v * 16)))
+                for p in panels:
+                    cv2.circle(p, centre, radius * 16, _joint_colour(name), thickness=1,
+                               lineType=cv2.LINE_AA, shift=4)
+        if labels is not None:
+            cv2.putText(panels[0], str(labels[c]), (6, 20), cv2.FONT_HERSHEY_SIMPLEX, 0.6, (255, 255, 255), 1,
+                        cv2.LINE_AA)
+        for k, p in enumerate(panels):
+            x0 = k * (W + _GAP)
+            sheet[y0:y0 + H, x0:x0 + W] = p
+    return sheet
+
+
+def contact_sheet(images: np.ndarray, sils: np.ndarray, edges: np.ndarray, joints_uv: np.ndarray | None,
+                  path, labels: Sequence[str] | None = None, radius: int = 3) -> Path:
+    """Write the contact sheet PNG to ``path`` atomically (see :func:`contact_sheet_image`).
+
+    Returns
+    -------
+    pathlib.Path
+        ``path``.
+
+    Raises
+    ------
+    ValueError
+        Bad shapes, or ``path`` does not end in ``.png``.
+    """
+    path = Path(path)
+    if path.suffix.lower() != ".png":
+        raise ValueError(f"{path}: a contact sheet is a PNG; give a path ending in .png")
+    sheet = contact_sheet_image(images, sils, edges, joints_uv, labels=labels, radius=radius)
+    ok, buf = cv2.imencode(".png", cv2.cvtColor(sheet, cv2.COLOR_RGB2BGR))
+    if not ok:
+        raise ValueError(f"{path}: PNG encoding failed")
+    fd, tmp = tempfile.mkstemp(dir=path.parent if str(path.parent) else ".", prefix=f".{path.name}.",
+                               suffix=".tmp")
+    try:
+        with os.fdopen(fd, "wb") as f:
+            f.write(buf.tobytes())
+            f.flush()
+            os.fsync(f.fileno())
+        os.replace(tmp, path)
+    except BaseException:
+        try:
+            os.unlink(tmp)
+        except FileNotFoundError:
+            pass
+        raise
+    return path

@@ -1,0 +1,257 @@
+"""Scene -> sequence: render every frame of a scene and write it as one MCAP.
+
+The pipeline, in named stages (each one a replaceable piece):
+
+1. **load** -- :func:`bpfsim.scene.build_motion` (spliced MoCap clip, body model,
+   configurations, ground truth, labels) and :func:`bpfsim.scene.build_cameras`;
+   cameras dropped by the scene's degradations are removed once, here.
+2. **render** -- one :class:`bpfsim.render.Renderer`, created once (or passed in),
+   reused for every frame and closed at the end; it runs in the calling thread
+   (a GL context belongs to its thread).
+3. **degrade** -- :func:`bpfsim.degrade.apply_degradations` with the frame's own
+   generator (below).
+4. **evidence** -- :func:`bpfsim.evidence.silhouette_and_edges`.
+5. **encode** -- PNG (:func:`bpfsim.seqio.encode_frame`).
+6. **write** -- :class:`bpfsim.seqio.SequenceWriter`, in frame order, atomically: an
+   exception anywhere (including in the renderer) leaves no output file and no
+   partial file.
+
+Stages 3-5 of frame ``f`` run in a small thread pool while frame ``f + 1`` renders;
+OpenGL (OSMesa), OpenCV and NumPy release the GIL, so on two cores this overlaps
+rendering with encoding. At most ``workers + 1`` frames are in flight.
+
+Randomness: one ``numpy.random.Generator`` from the scene seed. It first draws the
+random camera drops (if any), then ``spawn`` s one child generator per frame of the
+whole motion; frame ``f`` always uses child ``f``, so the output does not depend on
+thread timing, and a run limited to the first ``N`` frames reproduces the first
+``N`` frames of the full run exactly.
+"""
+
+from __future__ import annotations
+
+import threading
+import time
+from collections import deque
+from concurrent.futures import ThreadPoolExecutor
+from dataclasses import dataclass, field
+from pathlib import Path
+
+import numpy as np
+
+__all__ = ["STAGES", "GenerateStats", "generate", "prepare"]
+
+#: stage names of :class:`GenerateStats`, in pipeline order
+STAGES = ("load", "render", "degrade", "evidence", "encode", "write")
+
+
+@dataclass
+class GenerateStats:
+    """Timings of one :func:`generate` run.
+
+    Attributes
+    ----------
+    frames : int
+        Frames written.
+    cameras : int
+        Cameras per frame.
+    wall_s : float
+        Wall time of the frame loop (render to last write), s; excludes ``load``.
+    stages : dict of str -> float
+        Summed time spent in each stage of :data:`STAGES`, s (threads' times add up,
+        so the sum can exceed ``wall_s``).
+    """
+
+    frames: int = 0
+    cameras: int = 0
+    wall_s: float = 0.0
+    stages: dict = field(default_factory=lambda: {s: 0.0 for s in STAGES})
+    _lock: threading.Lock = field(default_factory=threading.Lock, repr=False, compare=False)
+
+    def add(self, stage: str, seconds: float) -> None:
+        """Add ``seconds`` to ``stage`` (thread-safe)."""
+        with self._lock:
+            self.stages[stage] += seconds
+
+    @property
+    def fps(self) -> float:
+        """Frames per second of the frame loop (all cameras of a frame count as one frame)."""
+        return self.frames / self.wall_s if self.wall_s > 0 else float("nan")
+
+    def per_frame_ms(self) -> dict:
+        """Each stage's mean time per frame, ms (``load`` is per run)."""
+        n = max(self.frames, 1)
+        return {s: (t * 1000.0 if s == "load" else t * 1000.0 / n) for s, t in self.stages.items()}
+
+
+@dataclass(frozen=True, eq=False)
+class Prepared:
+    """What the *load* stage produced (see :func:`prepare`)."""
+
+    motion: object
+    cameras: list
+    frame_rngs: list
+
+
+def prepare(spec) -> Prepared:
+    """The *load* stage: motion, cameras (after camera drops) and one generator per frame.
+
+    Parameters
+    ----------
+    spec : bpfsim.scene.SceneSpec
+
+    Returns
+    -------
+    Prepared
+        ``motion`` (:class:`bpfsim.scene.Motion`), ``cameras`` (list of Camera),
+        ``frame_rngs`` (one ``numpy.random.Generator`` per motion frame).
+    """
+    from bpfsim.degrade import drop_cameras
+    from bpfsim.scene import build_cameras, build_motion
+
+    motion = build_motion(spec)
+    cameras = build_cameras(spec.rig)
+    rng = spec.rng()
+    deg = spec.degradations
+    if deg.drop_cameras or deg.drop_random:
+        cameras = drop_cameras(cameras, rng, names=deg.drop_cameras or (), count=deg.drop_random)
+    return Prepared(motion=motion, cameras=cameras, frame_rngs=rng.spawn(motion.n_frames))
+
+
+def _post(frame: dict, cameras, joints_model, deg, rng, stats: GenerateStats):
+    """Stages 3-5 for one frame (runs in a worker thread)."""
+    from bpfsim.degrade import apply_degradations
+    from bpfsim.evidence import silhouette_and_edges
+    from bpfsim.seqio import encode_frame
+
+    t0 = time.perf_counter()
+    if deg.active:
+        frame = apply_degradations(frame, cameras, joints_model, deg, rng)
+    t1 = time.perf_counter()
+    sil, edges = silhouette_and_edges(frame["image"], frame["silhouette"])
+    t2 = time.perf_counter()
+    enc = encode_frame(frame["image"], sil, edges)
+    t3 = time.perf_counter()
+    stats.add("degrade", t1 - t0)
+    stats.add("evidence", t2 - t1)
+    stats.add("encode", t3 - t2)
+    return enc
+
+
+class _Done:
+    """A finished result with the ``Future`` interface the write loop uses."""
+
+    def __init__(self, value):
+        self.value = value
+
+    def result(self):
+        return self.value
+
+    def cancel(self):
+        return False
+
+
+def generate(spec, out_path, *, frames: int | None = None, renderer=None, workers: int = 2,
+             progress: bool = False, stats: GenerateStats | None = None, prepared: Prepared | None = None) -> Path:
+    """Render a scene and write its sequence MCAP (see the module docs).
+
+    Parameters
+    ----------
+    spec : bpfsim.scene.SceneSpec
+    out_path : str or os.PathLike
+        Sequence file to write; its folder is created if needed.
+    frames : int, optional
+        Only the first ``frames`` frames (default: all).
+    renderer : bpfsim.render.Renderer, optional
+        Use this renderer (the caller keeps ownership and closes it); default: one
+        made from ``spec.render.backend`` and closed here.
+    workers : int, optional
+        Threads for degrade + evidence + encode; 0 runs them in the calling thread, one
+        frame after the other (no overlap with rendering).
+    progress : bool, optional
+        Show a tqdm progress bar (on stderr).
+    stats : GenerateStats, optional
+        Filled with timings.
+    prepared : Prepared, optional
+        Reuse the output of :func:`prepare` (skips the *load* stage).
+
+    Returns
+    -------
+    Path
+        ``out_path``, complete.
+
+    Raises
+    ------
+    ValueError
+        Bad ``frames``/``workers``, or any error of the stages; no output file is left.
+    ImportError
+        The pyrender backend without pyrender/OSMesa.
+    """
+    from tqdm import tqdm
+
+    from bpfsim.seqio import SequenceWriter
+    from tracker.body import joint_centres
+
+    if isinstance(workers, bool) or not isinstance(workers, int) or workers < 0:
+        raise ValueError(f"generate: workers must be an integer >= 0, got {workers!r}")
+    stats = GenerateStats() if stats is None else stats
+    out_path = Path(out_path)
+
+    t0 = time.perf_counter()
+    prep = prepare(spec) if prepared is None else prepared
+    stats.add("load", time.perf_counter() - t0)
+    motion, cameras = prep.motion, prep.cameras
+    F = motion.n_frames
+    if frames is not None:
+        if isinstance(frames, bool) or not isinstance(frames, int) or not 1 <= frames <= F:
+            raise ValueError(f"generate: frames must be an integer in 1..{F} (the scene has {F}), got {frames!r}")
+        F = frames
+    stats.cameras = len(cameras)
+    deg = spec.degradations
+    with_depth = deg.occluder is not None
+    model_joints = joint_centres(motion.body, motion.configs[:F]) if deg.shadow else None
+
+    own_renderer = renderer is None
+    if own_renderer:
+        from bpfsim.render import make_renderer
+
+        renderer = make_renderer(spec.render.backend)
+    out_path.parent.mkdir(parents=True, exist_ok=True)
+    pending: deque = deque()
+    bar = tqdm(total=F, unit="frame", desc=spec.name, disable=not progress, leave=False)
+    pool = ThreadPoolExecutor(max_workers=max(workers, 1), thread_name_prefix="bpfsim-generate")
+    try:
+        with SequenceWriter(out_path, scene_toml=spec.text, scene=spec.to_dict(), body=motion.body,
+                            cameras=cameras, fps=motion.fps) as writer:
+
+            def write_oldest():
+                f, fut = pending.popleft()
+                enc = fut.result()
+                tw = time.perf_counter()
+                writer.write_frame(f, enc, motion.configs[f], motion.joints[f], motion.labels[f])
+                stats.add("write", time.perf_counter() - tw)
+                stats.frames += 1
+                bar.update(1)
+
+            t_loop = time.perf_counter()
+            for f in range(F):
+                tr = time.perf_counter()
+                frame = renderer.render(motion.body, motion.configs[f], cameras, with_depth=with_depth)
+                stats.add("render", time.perf_counter() - tr)
+                jm = None if model_joints is None else model_joints[f]
+                if workers:
+                    pending.append((f, pool.submit(_post, frame, cameras, jm, deg, prep.frame_rngs[f], stats)))
+                else:
+                    pending.append((f, _Done(_post(frame, cameras, jm, deg, prep.frame_rngs[f], stats))))
+                while len(pending) > workers:
+                    write_oldest()
+            while pending:
+                write_oldest()
+        stats.wall_s += time.perf_counter() - t_loop
+    finally:
+        for _, fut in pending:
+            fut.cancel()
+        pool.shutdown(wait=True, cancel_futures=True)
+        bar.close()
+        if own_renderer:
+            renderer.close()
+    return out_path

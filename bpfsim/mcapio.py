@@ -1,0 +1,202 @@
+"""Small MCAP helpers shared by the sequence and run-log writers.
+
+MCAP files here carry two kinds of channel:
+
+* Foxglove protobuf schemas (images, calibrations, 3-D scenes), registered
+  with the full ``FileDescriptorSet`` so that Foxglove and any MCAP reader
+  can decode them without our code;
+* our own records as JSON messages with a JSON Schema (``jsonschema``
+  encoding), which Foxglove also shows.
+
+:class:`McapOut` writes either atomically (to a temporary name, renamed when
+:meth:`McapOut.close` completes: an interrupted run leaves no file that looks
+finished) or as a stream (flushed after every frame: a killed run leaves a
+file readable up to its last complete chunk).  :func:`read_mcap` reads both,
+and also a truncated stream, saying whether the file was complete.
+"""
+
+from __future__ import annotations
+
+import json
+import os
+from dataclasses import dataclass, field
+from pathlib import Path
+
+from mcap.writer import CompressionType, Writer
+
+__all__ = ["McapOut", "McapContent", "read_mcap"]
+
+
+class McapOut:
+    """An MCAP file being written.
+
+    Parameters
+    ----------
+    path : path-like
+        Final file name.
+    atomic : bool
+        Write to ``.<name>.partial`` and rename on :meth:`close`; otherwise
+        write in place and flush often.
+    chunk_size : int
+        Bytes per chunk; smaller chunks lose less of a killed streaming run.
+    """
+
+    def __init__(self, path, atomic: bool = True, chunk_size: int = 1 << 20, profile: str = ""):
+        self.path = Path(path)
+        self.atomic = atomic
+        self.tmp = self.path.with_name(f".{self.path.name}.partial") if atomic else self.path
+        self.path.parent.mkdir(parents=True, exist_ok=True)
+        self._f = open(self.tmp, "wb")
+        self._w = Writer(self._f, chunk_size=chunk_size, compression=CompressionType.ZSTD)
+        self._w.start(profile=profile, library="bpf")
+        self._schemas: dict = {}
+        self._closed = False
+
+    def json_channel(self, topic: str, schema_name: str, schema: dict) -> int:
+        """Register a JSON channel; ``schema`` is a JSON Schema dict."""
+        if schema_name not in self._schemas:
+            self._schemas[schema_name] = self._w.register_schema(
+                name=schema_name, encoding="jsonschema", data=json.dumps(schema).encode())
+        return self._w.register_channel(topic=topic, message_encoding="json",
+                                        schema_id=self._schemas[schema_name])
+
+    def proto_channel(self, topic: str, message_class) -> int:
+        """Register a protobuf channel for a generated message class (e.g. Foxglove's)."""
+        from mcap_protobuf.schema import register_schema
+
+        name = message_class.DESCRIPTOR.full_name
+        if name not in self._schemas:
+            self._schemas[name] = register_schema(self._w, message_class)
+        return self._w.register_channel(topic=topic, message_encoding="protobuf",
+                                        schema_id=self._schemas[name])
+
+    def write_json(self, channel: int, t_ns: int, obj) -> None:
+        self._w.add_message(channel_id=channel, log_time=t_ns, publish_time=t_ns,
+                            data=json.dumps(obj, separators=(",", ":")).encode())
+
+    def write_proto(self, channel: int, t_ns: int, msg) -> None:
+        self._w.add_message(channel_id=channel, log_time=t_ns, publish_time=t_ns,
+                            data=msg.SerializeToString())
+
+    def metadata(self, name: str, values: dict) -> None:
+        """A metadata record; values are JSON-encoded into MCAP's string map."""
+        self._w.add_metadata(name, {k: v if isinstance(v, str) else json.dumps(v) for k, v in values.items()})
+
+    def flush(self) -> None:
+        self._f.flush()
+
+    def close(self) -> None:
+        """Finish the file (summary, index) and, if atomic, give it its final name."""
+        if self._closed:
+            return
+        self._w.finish()
+        self._f.close()
+        self._closed = True
+        if self.atomic:
+            os.replace(self.tmp, self.path)
+
+    def abort(self) -> None:
+        """Stop without finishing; an atomic file is deleted."""
+        if self._closed:
+            return
+        self._closed = True
+        self._f.close()
+        if self.atomic:
+            self.tmp.unlink(missing_ok=True)
+
+    def __enter__(self):
+        return self
+
+    def __exit__(self, exc_type, exc, tb):
+        if exc_type is None:
+            self.close()
+        else:
+            self.abort()
+        return False
+
+
+@dataclass
+class McapContent:
+    """What :func:`read_mcap` found.
+
+    Attributes
+    ----------
+    metadata : dict
+        Record name -> dict of JSON-decoded values.
+    messages : dict
+        Topic -> list of (log_time_ns, decoded message); JSON channels decode
+        to Python objects, protobuf channels to message objects.
+    complete : bool
+        False when the file ends before MCAP's footer (a killed run).
+    error : str
+        Why reading stopped early, if it did.
+    """
+
+    metadata: dict = field(default_factory=dict)
+    messages: dict = field(default_factory=dict)
+    complete: bool = True
+    error: str = ""
+
+
+def read_mcap(path, topics=None, decode_proto: bool = True) -> McapContent:
+    """Read every record of an MCAP file in order, tolerating a truncated end.
+
+    Parameters
+    ----------
+    topics : collection of str, optional
+        Only keep these topics.
+    decode_proto : bool
+        Decode protobuf messages (else keep raw bytes).
+    """
+    from mcap.exceptions import McapError
+    from mcap.records import Channel, Footer, Message, Metadata, Schema
+    from mcap.stream_reader import StreamReader
+
+    path = Path(path)
+    out = McapContent(complete=False)
+    schemas, channels, decoders = {}, {}, {}
+    with open(path, "rb") as f:
+        try:
+            for rec in StreamReader(f, skip_magic=False).records:
+                if isinstance(rec, Schema):
+                    schemas[rec.id] = rec
+                elif isinstance(rec, Channel):
+                    channels[rec.id] = rec
+                elif isinstance(rec, Metadata):
+                    out.metadata[rec.name] = {k: _maybe_json(v) for k, v in rec.metadata.items()}
+                elif isinstance(rec, Message):
+                    ch = channels[rec.channel_id]
+                    if topics is not None and ch.topic not in topics:
+                        continue
+                    if ch.message_encoding == "json":
+                        msg = json.loads(rec.data)
+                    elif decode_proto and ch.message_encoding == "protobuf":
+                        if ch.id not in decoders:
+                            decoders[ch.id] = _proto_decoder(schemas[ch.schema_id])
+                        msg = decoders[ch.id](rec.data)
+                    else:
+                        msg = rec.data
+                    out.messages.setdefault(ch.topic, []).append((rec.log_time, msg))
+                elif isinstance(rec, Footer):
+                    out.complete = True
+        except (McapError, EOFError, ValueError, KeyError, json.JSONDecodeError) as exc:
+            out.error = f"{type(exc).__name__}: {exc}"
+        except Exception as exc:  # zstd and struct errors on a cut-off chunk
+            out.error = f"{type(exc).__name__}: {exc}"
+    if not out.messages and not out.metadata and out.error:
+        raise ValueError(f"{path}: not a readable MCAP file ({out.error})")
+    return out
+
+
+def _maybe_json(v: str):
+    try:
+        return json.loads(v)
+    except (json.JSONDecodeError, TypeError):
+        return v
+
+
+def _proto_decoder(schema):
+    from mcap_protobuf.decoder import DecoderFactory
+
+    dec = DecoderFactory().decoder_for("protobuf", schema)
+    return dec

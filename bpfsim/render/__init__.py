@@ -1,0 +1,50 @@
+"""Rendering the cone body as calibrated colour cameras see it.
+
+* :class:`Renderer` (:mod:`bpfsim.render.base`): the contract --
+  ``render(model, x, cameras)`` returns ``"image"`` (C, H, W, 3) uint8 RGB
+  and ``"silhouette"`` (C, H, W) bool (and ``"depth"`` on request).
+* :class:`PyrenderRenderer` (:mod:`bpfsim.render.pyrender_backend`): shaded
+  OpenGL rendering through pyrender and OSMesa, lens distortion by remap.
+  Imported lazily: ``bpfsim.render`` itself needs neither pyrender nor OSMesa.
+* :class:`FakeRenderer` (:mod:`bpfsim.render.fake`): flat convex-hull cones
+  drawn with OpenCV, for tests and as a cross-check of camera conventions.
+
+:func:`make_renderer` picks a backend by name (``"pyrender"`` or ``"fake"``).
+"""
+
+from __future__ import annotations
+
+from .base import BACKGROUND, SEGMENT_COLOURS, Renderer, segment_transforms, undistorted_grid
+from .fake import FakeRenderer
+
+__all__ = ["Renderer", "FakeRenderer", "PyrenderRenderer", "make_renderer", "SEGMENT_COLOURS", "BACKGROUND",
+           "segment_transforms", "undistorted_grid"]
+
+BACKENDS = ("pyrender", "fake")
+
+
+def make_renderer(backend: str = "pyrender", **kwargs) -> Renderer:
+    """A renderer by backend name (``"pyrender"`` or ``"fake"``); ``kwargs`` go to its constructor.
+
+    Raises
+    ------
+    ValueError
+        Unknown backend.
+    ImportError
+        ``"pyrender"`` without pyrender/OSMesa (the message says what to install).
+    """
+    if backend == "pyrender":
+        from .pyrender_backend import PyrenderRenderer
+
+        return PyrenderRenderer(**kwargs)
+    if backend == "fake":
+        return FakeRenderer(**kwargs)
+    raise ValueError(f"unknown renderer backend {backend!r} (choose from {', '.join(BACKENDS)})")
+
+
+def __getattr__(name):
+    if name == "PyrenderRenderer":
+        from .pyrender_backend import PyrenderRenderer
+
+        return PyrenderRenderer
+    raise AttributeError(f"module {__name__!r} has no attribute {name!r}")

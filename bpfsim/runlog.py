@@ -1,0 +1,202 @@
+"""Run files: one MCAP per tracking run, streamed frame by frame.
+
+A run file holds
+
+* metadata ``run``: the :class:`bpfsim.tracking.RunConfig`, seed, software
+  version, the sequence it tracked and the model names; ``body_model``;
+  ``cameras``; and, written last, ``run_end`` with the summary -- its absence
+  means the run did not finish;
+* per frame (log time = frame / fps):
+
+  - ``/run/frame`` (JSON): frame index, estimated and true 31-D
+    configuration, estimated and true 15 joint centres (m), error (mm),
+    effective sample size, beta and best log-likelihood per layer, filter
+    time (s), activity share per model (raw and smoothed), the activity it
+    points to and the sequence's label;
+  - ``/run/scene`` (``foxglove.SceneUpdate``): the true (green) and estimated
+    (orange) cone bodies as truncated cones (``CylinderPrimitive`` with
+    ``bottom_scale``/``top_scale``) in the ``world`` frame, so Foxglove shows
+    the tracking in 3-D beside the camera images.
+
+The file is written in small chunks and flushed every frame, so a crashed or
+killed run is readable up to its last complete chunk; :func:`read_run` reports
+such a file as incomplete.
+"""
+
+from __future__ import annotations
+
+from dataclasses import asdict, dataclass
+
+import numpy as np
+
+from bpfsim import __version__
+from bpfsim.mcapio import McapOut, read_mcap
+from tracker import body as B
+
+__all__ = ["RunWriter", "RunLog", "read_run", "summarise"]
+
+FRAME_SCHEMA = {
+    "type": "object",
+    "title": "bpf.RunFrame",
+    "properties": {
+        "frame": {"type": "integer"},
+        "estimate": {"type": "array", "items": {"type": "number"}, "description": "31-D configuration (m, rad)"},
+        "truth": {"type": "array", "items": {"type": "number"}},
+        "joints": {"type": "array", "description": "15 estimated joint centres, m, world"},
+        "truth_joints": {"type": "array"},
+        "error_mm": {"type": "number"},
+        "ess": {"type": "array", "items": {"type": ["number", "null"]}},
+        "beta": {"type": "array", "items": {"type": ["number", "null"]}},
+        "max_loglik": {"type": "array", "items": {"type": ["number", "null"]}},
+        "seconds": {"type": "number"},
+        "share": {"type": "object"},
+        "share_smooth": {"type": "object"},
+        "activity": {"type": "string"},
+        "label": {"type": "string"},
+    },
+}
+
+TRUTH_RGBA = (0.2, 0.8, 0.3, 0.5)
+ESTIMATE_RGBA = (1.0, 0.55, 0.1, 0.8)
+
+
+def _list(a):
+    return [None if not np.isfinite(v) else float(v) for v in np.ravel(a)]
+
+
+def cone_scene(model: B.BodyModel, x: np.ndarray, entity_id: str, rgba, t_ns: int):
+    """A ``foxglove.SceneEntity`` drawing the cone body of configuration ``x`` (31,)."""
+    from foxglove_schemas_protobuf.SceneEntity_pb2 import SceneEntity
+    from scipy.spatial.transform import Rotation
+
+    pose = B.forward(model, x)
+    ent = SceneEntity()
+    ent.timestamp.FromNanoseconds(t_ns)
+    ent.frame_id = "world"
+    ent.id = entity_id
+    a, b = pose.start[0], pose.end[0]
+    d = b - a
+    L = np.linalg.norm(d, axis=1)
+    z = np.array([0.0, 0.0, 1.0])
+    for s in range(len(B.SEGMENTS)):
+        r0, r1 = model.radii[s]
+        rmax = max(r0, r1)
+        rot, _ = Rotation.align_vectors([d[s] / L[s]], [z])
+        q = rot.as_quat()
+        c = ent.cylinders.add()
+        c.pose.position.x, c.pose.position.y, c.pose.position.z = (0.5 * (a[s] + b[s])).tolist()
+        c.pose.orientation.x, c.pose.orientation.y, c.pose.orientation.z, c.pose.orientation.w = q.tolist()
+        c.size.x = c.size.y = 2 * rmax
+        c.size.z = L[s]
+        c.bottom_scale, c.top_scale = r0 / rmax, r1 / rmax
+        c.color.r, c.color.g, c.color.b, c.color.a = rgba
+    return ent
+
+
+class RunWriter:
+    """Streams one run to an MCAP file; use as a context manager or call :meth:`close`."""
+
+    def __init__(self, path, config, sequence, model_names, sequence_path: str = ""):
+        from foxglove_schemas_protobuf.SceneUpdate_pb2 import SceneUpdate
+
+        self.fps = float(sequence.fps)
+        self.body = sequence.body
+        self.model_names = tuple(model_names)
+        self.labels = list(sequence.labels)
+        self.truth = np.asarray(sequence.gt_config)
+        self.truth_joints = np.asarray(sequence.gt_joints)
+        self.out = McapOut(path, atomic=False, chunk_size=32 * 1024, profile="bpf-run")
+        self.out.metadata("run", {"config": asdict(config), "seed": config.seed,
+                                  "software": f"bpf {__version__}", "sequence": str(sequence_path),
+                                  "model_names": list(self.model_names), "fps": self.fps})
+        self.out.metadata("body_model", self.body.to_dict())
+        self.out.metadata("cameras", {"cameras": [c.to_dict() for c in sequence.cameras]})
+        self._frame = self.out.json_channel("/run/frame", "bpf.RunFrame", FRAME_SCHEMA)
+        self._scene = self.out.proto_channel("/run/scene", SceneUpdate)
+        self._SceneUpdate = SceneUpdate
+
+    def frame(self, t: int, rec: dict) -> None:
+        """Write frame ``t`` (the ``record`` of :func:`bpfsim.tracking.track_sequence`)."""
+        t_ns = int(round(t / self.fps * 1e9))
+        names = self.model_names
+        msg = {
+            "frame": t,
+            "estimate": _list(rec["estimate"]),
+            "truth": _list(self.truth[t]),
+            "joints": np.round(rec["joints"], 6).tolist(),
+            "truth_joints": np.round(self.truth_joints[t], 6).tolist(),
+            "error_mm": float(rec["error_mm"]),
+            "ess": _list(rec["ess"]), "beta": _list(rec["beta"]), "max_loglik": _list(rec["max_loglik"]),
+            "seconds": float(rec["seconds"]),
+            "share": dict(zip(names, map(float, rec["share"]))),
+            "share_smooth": dict(zip(names, map(float, rec["share_smooth"]))),
+            "activity": rec["activity"],
+            "label": self.labels[t] if t < len(self.labels) else "",
+        }
+        self.out.write_json(self._frame, t_ns, msg)
+        upd = self._SceneUpdate()
+        upd.entities.append(cone_scene(self.body, self.truth[t], "truth", TRUTH_RGBA, t_ns))
+        upd.entities.append(cone_scene(self.body, rec["estimate"], "estimate", ESTIMATE_RGBA, t_ns))
+        self.out.write_proto(self._scene, t_ns, upd)
+        self.out.flush()
+
+    def close(self, summary: dict) -> None:
+        self.out.metadata("run_end", {"summary": summary, "complete": True})
+        self.out.close()
+
+    def abort(self) -> None:
+        self.out.abort()
+
+
+@dataclass
+class RunLog:
+    """A run file read back.
+
+    Attributes
+    ----------
+    run : dict
+        The ``run`` metadata (config, seed, software, sequence, model_names, fps).
+    frames : list of dict
+        The ``/run/frame`` messages in order.
+    complete : bool
+        The run finished (``run_end`` present and the file closed properly).
+    summary_written : dict or None
+        The summary the tracker wrote at the end.
+    """
+
+    path: str
+    run: dict
+    frames: list
+    complete: bool
+    summary_written: dict | None
+    body: dict | None = None
+    cameras: list | None = None
+
+    def array(self, key: str) -> np.ndarray:
+        return np.array([f[key] for f in self.frames], dtype=float)
+
+
+def read_run(path, scene: bool = False) -> RunLog:
+    """Read a run file; set ``scene`` to also decode the 3-D scene messages."""
+    topics = {"/run/frame"} | ({"/run/scene"} if scene else set())
+    c = read_mcap(path, topics=topics)
+    if "run" not in c.metadata:
+        raise ValueError(f"{path}: not a bpf run file (no 'run' metadata record)")
+    end = c.metadata.get("run_end")
+    frames = [m for _, m in c.messages.get("/run/frame", [])]
+    return RunLog(path=str(path), run=c.metadata["run"], frames=frames,
+                  complete=bool(c.complete and end), summary_written=(end or {}).get("summary"),
+                  body=c.metadata.get("body_model"), cameras=(c.metadata.get("cameras") or {}).get("cameras"))
+
+
+def summarise(log: RunLog) -> dict:
+    """Error and speed summary recomputed from the frames, plus whether the run finished."""
+    from bpfsim.tracking import summarise_frames
+
+    fps = float(log.run.get("fps", 60.0))
+    smooth_s = float(log.run.get("config", {}).get("smooth_s", 0.2))
+    out = summarise_frames(log.array("error_mm"), log.array("seconds"),
+                           [f["activity"] for f in log.frames], [f["label"] for f in log.frames],
+                           int(round(smooth_s * fps)), log.run.get("model_names", ()))
+    out["complete"] = log.complete
+    return out

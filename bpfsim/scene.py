@@ -1,0 +1,653 @@
+"""Scene description: one TOML file -> frozen dataclasses -> the motion to render.
+
+A scene says *what* is filmed (MoCap clips spliced into one motion, placed in the
+world), *how* (the camera rig, degradations, the renderer backend) and the seed that
+makes it reproducible. :func:`load_scene` parses the file once into a
+:class:`SceneSpec`; nothing else reads the TOML. :func:`build_motion` turns the spec
+into a :class:`Motion` (spliced clip, fitted body model, 31-D configurations,
+ground-truth joint centres, per-frame labels); :func:`build_cameras` gives the
+calibrated cameras. The renderer and the writer only see those objects, so each
+stage can be replaced.
+
+File format
+-----------
+::
+
+    name = "walk-s16"            # required: non-empty string
+    seed = 16                    # required: integer >= 0, seeds the scene's numpy Generator
+    fps = 60                     # optional: sequence frame rate, Hz (> 0)
+
+    [[clip]]                     # one or more, played in this order
+    path = "cmu/16_15.amc"       # required: .amc or .bvh, relative to the scene file (or absolute)
+    asf = "cmu/16.asf"           # optional: skeleton of an AMC (default: SS.asf beside SS_TT.amc)
+    activity = "walk"            # required: label of the clip's frames
+    start = 3                    # optional: first source frame kept (the file's own numbering)
+    stop = 200                   # optional: first source frame no longer kept
+
+    [splice]
+    blend_frames = 10            # optional: frames of each clip-to-clip transition (>= 0)
+
+    [placement]
+    centre = true                # optional: move the root path's bounding box centre to x = y = 0
+    heading_deg = 45.0           # optional: turn the motion so its overall direction of travel
+                                 #   (first to last root position) points this way, degrees
+                                 #   from world +x towards +y
+
+    [rig]
+    preset = "humaneva"          # a rig from bpfsim.rig (the default), or instead of preset:
+    # calibration = "calib.json" #   a calibration file (bpfsim.calib), relative to the scene file
+    width = 656                  # optional: image size, px; K is scaled from the rig's own size
+    height = 490
+    cameras = 4                  # optional: use the rig's first N cameras (default all)
+
+    [degradations]               # optional: fields of bpfsim.degrade.Degradations, e.g.
+    noise_sigma = 2.0            #   pixel noise, grey levels
+    holes = 2                    #   silhouette holes per camera and frame
+    drop_cameras = ["C3"]        #   cameras removed from the rig
+    [degradations.occluder]      #   a static box in the capture area
+    centre_xy = [1.0, 0.5]
+
+    [render]
+    backend = "pyrender"         # "pyrender" (OSMesa) or "fake" (cv2, no OpenGL)
+
+Omitted optional keys take the dataclass defaults below (:class:`SceneSpec` and the
+``*Spec`` classes are the reference, not this text).
+
+Semantics
+---------
+* **Frames of a clip.** ``start``/``stop`` are source-file frame numbers (CMU AMC
+  frames start at 1), half-open ``start <= n < stop``. Within that range, glitch
+  frames at the beginning (e.g. the reset pose of CMU 16_15 frames 1-2) are dropped
+  with :func:`bpfsim.mocap.first_clean_frame`. The clip is then resampled to ``fps``.
+* **Splicing.** Clips are joined with :func:`bpfsim.mocap.splice.splice`: each next
+  clip is turned about the vertical so its initial root-path heading continues the
+  previous one, moved to continue its path, and crossfaded over ``blend_frames``.
+* **Labels.** Frame ``f`` is labelled with the ``activity`` of the clip it came from;
+  a blended frame belongs to the clip it blends *into* (so a walk-to-jog transition
+  is labelled ``jog``).
+* **Placement.** The MoCap frame (y up) maps to the world (z up) by
+  :data:`bpfsim.bodyfit.Y_UP_TO_WORLD`; ``heading_deg`` and ``centre`` then act in the
+  world's ground plane (heights are kept).
+* **Errors.** Every problem raises :class:`SceneError` (a ``ValueError``) whose text
+  starts with the scene file and names the dotted key, e.g.
+  ``scenes/x.toml: unknown key 'rig.colour'``, ``scenes/x.toml: clip[1].path: no such
+  file 'cmu/16_99.amc'``, ``scenes/x.toml: rig.cameras: must be 1..4 (the rig has 4
+  cameras), got 6``. Clip indices count from 0 in file order.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import math
+import tomllib
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+__all__ = ["SceneError", "ClipSpec", "SpliceSpec", "PlacementSpec", "RigSpec", "RenderSpec",
+           "SceneSpec", "Motion", "load_scene", "parse_scene", "build_motion", "build_cameras",
+           "scale_camera", "RIG_PRESETS", "RENDER_BACKENDS", "MAX_IMAGE_SIZE"]
+
+#: rig presets: name -> function in :mod:`bpfsim.rig` taking ``width=, height=``
+RIG_PRESETS = {"humaneva": "humaneva_rig"}
+#: renderer backends accepted by ``render.backend``
+RENDER_BACKENDS = ("pyrender", "fake")
+#: largest accepted image side, px
+MAX_IMAGE_SIZE = 8192
+
+
+class SceneError(ValueError):
+    """A scene file problem; ``str(err)`` is ``"FILE: KEY: what"`` (or ``"FILE: what"``).
+
+    Attributes
+    ----------
+    path : str
+        Scene file.
+    key : str
+        Dotted key, e.g. ``"clip[1].path"`` (``""`` for the file as a whole).
+    """
+
+    def __init__(self, path, key: str, what: str):
+        self.path, self.key, self.what = str(path), key, what
+        super().__init__(f"{self.path}: {key}: {what}" if key else f"{self.path}: {what}")
+
+    def __reduce__(self):
+        return (type(self), (self.path, self.key, self.what))
+
+
+# ----------------------------------------------------------------------------- specs
+@dataclass(frozen=True)
+class ClipSpec:
+    """One ``[[clip]]`` table.
+
+    Attributes
+    ----------
+    path : Path
+        Motion file, resolved against the scene file's folder.
+    activity : str
+        Label of the clip's frames.
+    asf : Path or None
+        Skeleton for an AMC file, resolved; None: the loader's default.
+    start, stop : int or None
+        Half-open source frame range ``start <= n < stop``; None: the clip's own ends.
+    """
+
+    path: Path
+    activity: str
+    asf: Path | None = None
+    start: int | None = None
+    stop: int | None = None
+
+
+@dataclass(frozen=True)
+class SpliceSpec:
+    """``[splice]``: ``blend_frames`` frames per transition (at the scene fps)."""
+
+    blend_frames: int = 0
+
+
+@dataclass(frozen=True)
+class PlacementSpec:
+    """``[placement]``: where the motion goes in the world.
+
+    Attributes
+    ----------
+    centre : bool
+        Move the horizontal bounding-box centre of the root path to world ``x = y = 0``.
+    heading_deg : float or None
+        Overall direction of travel, degrees from world +x towards +y; None keeps the
+        MoCap orientation.
+    """
+
+    centre: bool = False
+    heading_deg: float | None = None
+
+
+@dataclass(frozen=True)
+class RigSpec:
+    """``[rig]``: the cameras.
+
+    Attributes
+    ----------
+    preset : str or None
+        Name in :data:`RIG_PRESETS`, or None when ``calibration`` is given.
+    calibration : Path or None
+        Calibration file (resolved), or None for a preset.
+    width, height : int
+        Image size, px (already resolved to the rig's own size when omitted).
+    cameras : int
+        Number of cameras used: the rig's first ``cameras``.
+    """
+
+    preset: str | None
+    calibration: Path | None
+    width: int
+    height: int
+    cameras: int
+
+
+@dataclass(frozen=True)
+class RenderSpec:
+    """``[render]``: ``backend`` is one of :data:`RENDER_BACKENDS`."""
+
+    backend: str = "pyrender"
+
+
+@dataclass(frozen=True)
+class SceneSpec:
+    """A parsed scene file (see the module docs for the format).
+
+    Attributes
+    ----------
+    path : Path
+        The scene file.
+    text : str
+        Its TOML source, verbatim (written into sequences).
+    name : str
+    seed : int
+        Seed of the scene's ``numpy.random.Generator`` (:meth:`rng`).
+    fps : float
+        Sequence frame rate, Hz.
+    clips : tuple of ClipSpec
+    splice : SpliceSpec
+    placement : PlacementSpec
+    rig : RigSpec
+    degradations : bpfsim.degrade.Degradations
+    render : RenderSpec
+    """
+
+    path: Path
+    text: str = field(repr=False)
+    name: str
+    seed: int
+    clips: tuple[ClipSpec, ...]
+    rig: RigSpec
+    degradations: Any
+    fps: float = 60.0
+    splice: SpliceSpec = SpliceSpec()
+    placement: PlacementSpec = PlacementSpec()
+    render: RenderSpec = RenderSpec()
+
+    def rng(self) -> np.random.Generator:
+        """A fresh ``numpy.random.Generator`` seeded with :attr:`seed`."""
+        return np.random.default_rng(self.seed)
+
+    def to_dict(self) -> dict:
+        """JSON-ready description; file paths relative to the scene file's folder."""
+        base = self.path.parent
+
+        def plain(v):
+            if isinstance(v, Path):
+                try:
+                    return v.relative_to(base).as_posix()
+                except ValueError:
+                    return str(v)
+            if dataclasses.is_dataclass(v) and not isinstance(v, type):
+                return {f.name: plain(getattr(v, f.name)) for f in dataclasses.fields(v) if f.init}
+            if isinstance(v, (list, tuple)):
+                return [plain(x) for x in v]
+            if isinstance(v, np.ndarray):
+                return v.tolist()
+            if isinstance(v, np.generic):
+                return v.item()
+            return v
+
+        d = {f.name: plain(getattr(self, f.name)) for f in dataclasses.fields(self) if f.name != "text"}
+        d["path"] = str(self.path)
+        return d
+
+
+# --------------------------------------------------------------------------- parsing
+class _Table:
+    """A TOML table being read: tracks the keys used and builds errors with the dotted key."""
+
+    def __init__(self, path, prefix: str, data: dict):
+        self.path, self.prefix, self.data = path, prefix, data
+
+    def key(self, k: str) -> str:
+        return f"{self.prefix}.{k}" if self.prefix else k
+
+    def error(self, k: str, what: str) -> SceneError:
+        return SceneError(self.path, self.key(k), what)
+
+    def check_keys(self, allowed) -> None:
+        for k in self.data:
+            if k not in allowed:
+                raise SceneError(self.path, "", f"unknown key '{self.key(k)}'"
+                                 f" (known: {', '.join(sorted(allowed))})")
+
+    def get(self, k, kind, default=dataclasses.MISSING, check=None, need=""):
+        if k not in self.data:
+            if default is dataclasses.MISSING:
+                raise self.error(k, "missing (required)")
+            return default
+        v = self.data[k]
+        if kind is int:
+            ok = isinstance(v, int) and not isinstance(v, bool)
+        elif kind is float:
+            ok = isinstance(v, (int, float)) and not isinstance(v, bool) and math.isfinite(v)
+            v = float(v) if ok else v
+        elif kind is bool:
+            ok = isinstance(v, bool)
+        elif kind is str:
+            ok = isinstance(v, str)
+        else:  # pragma: no cover - programming error
+            raise TypeError(kind)
+        if not ok or (check is not None and not check(v)):
+            what = need or {int: "an integer", float: "a finite number", bool: "true or false",
+                            str: "a string"}[kind]
+            raise self.error(k, f"must be {what}, got {v!r}")
+        return v
+
+    def sub(self, k: str) -> "_Table":
+        v = self.data.get(k, {})
+        if not isinstance(v, dict):
+            raise self.error(k, f"must be a table ([{self.key(k)}]), got {v!r}")
+        return _Table(self.path, self.key(k), v)
+
+
+def load_scene(path) -> SceneSpec:
+    """Read and validate a scene file.
+
+    Parameters
+    ----------
+    path : str or os.PathLike
+        The TOML file.
+
+    Returns
+    -------
+    SceneSpec
+
+    Raises
+    ------
+    SceneError
+        Invalid TOML, unknown key, bad or missing value, missing clip file, impossible
+        camera; the text names the file and the dotted key.
+    FileNotFoundError
+        The scene file itself does not exist.
+    """
+    path = Path(path)
+    text = path.read_text(encoding="utf-8")
+    return parse_scene(text, path)
+
+
+def parse_scene(text: str, path) -> SceneSpec:
+    """Parse scene TOML ``text`` as if read from ``path`` (relative paths resolve against its folder).
+
+    See :func:`load_scene`.
+    """
+    path = Path(path)
+    try:
+        data = tomllib.loads(text)
+    except tomllib.TOMLDecodeError as exc:
+        raise SceneError(path, "", f"invalid TOML: {exc}") from None
+    top = _Table(path, "", data)
+    top.check_keys({"name", "seed", "fps", "clip", "splice", "placement", "rig", "degradations", "render"})
+    name = top.get("name", str, check=lambda s: s.strip() != "", need="a non-empty string")
+    seed = top.get("seed", int, check=lambda s: s >= 0, need="an integer >= 0")
+    fps = top.get("fps", float, SceneSpec.fps, check=lambda f: 0 < f <= 1000, need="a number in (0, 1000]")
+
+    clips = _parse_clips(path, data.get("clip"))
+
+    sp = top.sub("splice")
+    sp.check_keys({"blend_frames"})
+    splice_spec = SpliceSpec(sp.get("blend_frames", int, SpliceSpec.blend_frames, check=lambda b: b >= 0,
+                                    need="an integer >= 0"))
+
+    pl = top.sub("placement")
+    pl.check_keys({"centre", "heading_deg"})
+    placement = PlacementSpec(pl.get("centre", bool, PlacementSpec.centre),
+                              pl.get("heading_deg", float, PlacementSpec.heading_deg))
+
+    rig = _parse_rig(top.sub("rig"))
+    degradations = _parse_degradations(top.sub("degradations"), rig)
+
+    rd = top.sub("render")
+    rd.check_keys({"backend"})
+    render = RenderSpec(rd.get("backend", str, RenderSpec.backend, check=lambda b: b in RENDER_BACKENDS,
+                               need=" or ".join(repr(b) for b in RENDER_BACKENDS)))
+
+    return SceneSpec(path=path, text=text, name=name, seed=seed, fps=fps, clips=clips, splice=splice_spec,
+                     placement=placement, rig=rig, degradations=degradations, render=render)
+
+
+def _parse_clips(path: Path, raw) -> tuple[ClipSpec, ...]:
+    if raw is None:
+        raise SceneError(path, "clip", "missing: give at least one [[clip]] table")
+    if not isinstance(raw, list) or not raw or not all(isinstance(c, dict) for c in raw):
+        raise SceneError(path, "clip", "must be one or more [[clip]] tables")
+    out = []
+    for i, c in enumerate(raw):
+        t = _Table(path, f"clip[{i}]", c)
+        t.check_keys({"path", "asf", "activity", "start", "stop"})
+        files = {}
+        for k in ("path", "asf"):
+            rel = t.get(k, str, None if k == "asf" else dataclasses.MISSING,
+                        check=lambda s: s.strip() != "", need="a non-empty path string")
+            if rel is None:
+                files[k] = None
+                continue
+            p = path.parent / rel
+            if not p.is_file():
+                raise t.error(k, f"no such file '{rel}' (looked for {p})")
+            files[k] = p
+        if files["path"].suffix.lower() not in (".amc", ".bvh"):
+            raise t.error("path", f"must be an .amc or .bvh file, got '{files['path'].name}'")
+        if files["asf"] is not None and files["path"].suffix.lower() != ".amc":
+            raise t.error("asf", "only an .amc clip takes a skeleton file")
+        activity = t.get("activity", str, check=lambda s: s.strip() != "" and s == s.strip(),
+                         need="a non-empty label without surrounding spaces")
+        start = t.get("start", int, None)
+        stop = t.get("stop", int, None)
+        if start is not None and stop is not None and stop <= start:
+            raise t.error("stop", f"must be greater than start ({start}), got {stop}")
+        out.append(ClipSpec(path=files["path"], activity=activity, asf=files["asf"], start=start, stop=stop))
+    return tuple(out)
+
+
+def _rig_cameras(preset: str | None, calibration: Path | None, width=None, height=None) -> list:
+    """The rig's own cameras (preset at the given size, or the calibration file's)."""
+    if preset is not None:
+        from bpfsim import rig as rig_module
+
+        make = getattr(rig_module, RIG_PRESETS[preset])
+        kw = {} if width is None else {"width": width, "height": height}
+        return list(make(**kw))
+    from bpfsim.calib import load_calibration
+
+    return list(load_calibration(calibration))
+
+
+def _parse_rig(t: _Table) -> RigSpec:
+    t.check_keys({"preset", "calibration", "width", "height", "cameras"})
+    has_p, has_c = "preset" in t.data, "calibration" in t.data
+    if has_p and has_c:
+        raise t.error("calibration", "give either rig.preset or rig.calibration, not both")
+    preset = calibration = None
+    if has_c:
+        rel = t.get("calibration", str, check=lambda s: s.strip() != "", need="a non-empty path string")
+        calibration = t.path.parent / rel
+        if not calibration.is_file():
+            raise t.error("calibration", f"no such file '{rel}' (looked for {calibration})")
+    else:
+        preset = t.get("preset", str, "humaneva", check=lambda s: s in RIG_PRESETS,
+                       need=" or ".join(repr(p) for p in RIG_PRESETS))
+    size_ok = dict(check=lambda v: 0 < v <= MAX_IMAGE_SIZE, need=f"an integer in 1..{MAX_IMAGE_SIZE}")
+    width = t.get("width", int, None, **size_ok)
+    height = t.get("height", int, None, **size_ok)
+    if (width is None) != (height is None):
+        raise t.error("height" if height is None else "width", "give rig.width and rig.height together")
+    try:
+        own = _rig_cameras(preset, calibration)
+    except ValueError as exc:
+        raise t.error("calibration" if calibration else "preset", str(exc)) from None
+    if not own:
+        raise t.error("calibration" if calibration else "preset", "the rig has no cameras")
+    if width is None:
+        width, height = own[0].width, own[0].height
+    n = len(own)
+    cameras = t.get("cameras", int, n, check=lambda c: 1 <= c <= n,
+                    need=f"an integer in 1..{n} (the rig has {n} camera{'s' * (n != 1)})")
+    for cam in own[:cameras]:
+        sx, sy = width / cam.width, height / cam.height
+        if abs(sx - sy) > 0.01 * max(sx, sy):
+            raise t.error("width", f"{width} x {height} changes the aspect ratio of camera {cam.name!r} "
+                                   f"({cam.width} x {cam.height}); pixels would not stay square")
+    return RigSpec(preset=preset, calibration=calibration, width=width, height=height, cameras=cameras)
+
+
+def _parse_degradations(t: _Table, rig: RigSpec):
+    from bpfsim.degrade import Degradations, drop_cameras
+
+    t.check_keys({f.name for f in dataclasses.fields(Degradations) if f.init})
+    try:
+        deg = Degradations.from_dict(dict(t.data), source=t.prefix)
+    except ValueError as exc:  # "degradations.KEY: what"
+        raise SceneError(t.path, "", str(exc)) from None
+    if deg.drop_cameras or deg.drop_random:
+        cams = build_cameras(rig)
+        try:
+            drop_cameras(cams, np.random.default_rng(0), names=deg.drop_cameras or (), count=deg.drop_random)
+        except ValueError as exc:
+            key = "drop_random" if "random" in str(exc) and deg.drop_random else "drop_cameras"
+            raise t.error(key, f"{exc} (rig cameras: {', '.join(c.name for c in cams)})") from None
+    return deg
+
+
+# ---------------------------------------------------------------------------- motion
+@dataclass(frozen=True, eq=False)
+class Motion:
+    """The scene's motion at the scene fps, everything per frame ``F``.
+
+    Attributes
+    ----------
+    clip : bpfsim.mocap.splice.SplicedClip
+        Spliced and placed MoCap motion, MoCap frame (y up), m.
+    body : tracker.body.BodyModel
+        Cone body fitted to the clip.
+    configs : (F, 31) ndarray
+        Configurations of :mod:`tracker.body`, world frame (z up).
+    joints : (F, 15, 3) ndarray, m
+        Ground-truth joint centres from the MoCap skeleton (:func:`bpfsim.bodyfit.mocap_joint_centres`),
+        world frame, order :data:`tracker.body.JOINTS`.
+    labels : tuple of str, length F
+        Activity label of every frame.
+    source_clip : (F,) ndarray of int
+        Index of the ``[[clip]]`` each frame came from (blended frames: the clip blended into).
+    source_frame : (F,) ndarray of int
+        Frame number in that clip's source file (nearest source frame).
+    fps : float
+    """
+
+    clip: Any
+    body: Any
+    configs: np.ndarray
+    joints: np.ndarray
+    labels: tuple[str, ...]
+    source_clip: np.ndarray
+    source_frame: np.ndarray
+    fps: float
+
+    @property
+    def n_frames(self) -> int:
+        """Number of frames ``F``."""
+        return self.configs.shape[0]
+
+
+def _place(clip, placement: PlacementSpec):
+    """Turn and move a (y-up) clip per ``placement``, in the world's ground plane."""
+    from scipy.spatial.transform import Rotation
+
+    from bpfsim.bodyfit import Y_UP_TO_WORLD
+
+    if placement.heading_deg is None and not placement.centre:
+        return clip
+    rot = np.array(clip.rotations)
+    tr = np.array(clip.root_translation)
+    if placement.heading_deg is not None:
+        d = tr[-1] - tr[0]
+        d[1] = 0.0
+        if np.linalg.norm(d) > 1e-6:
+            h = math.radians(placement.heading_deg)
+            target = Y_UP_TO_WORLD.T @ np.array([math.cos(h), math.sin(h), 0.0])  # MoCap frame
+            d /= np.linalg.norm(d)
+            yaw = math.atan2(d[2] * target[0] - d[0] * target[2], d[0] * target[0] + d[2] * target[2])
+            R = Rotation.from_rotvec([0.0, yaw, 0.0])
+            rot[:, 0] = (R * Rotation.from_quat(rot[:, 0])).as_quat()
+            pivot = tr[0] * [1.0, 0.0, 1.0]
+            tr = R.apply(tr - pivot) + pivot
+    if placement.centre:
+        lo, hi = tr.min(axis=0), tr.max(axis=0)
+        c = (lo + hi) / 2.0
+        tr = tr - [c[0], 0.0, c[2]]
+    return dataclasses.replace(clip, rotations=rot, root_translation=tr)
+
+
+def build_motion(spec: SceneSpec) -> Motion:
+    """Load, trim, resample, splice and place the scene's clips; fit the body.
+
+    Parameters
+    ----------
+    spec : SceneSpec
+
+    Returns
+    -------
+    Motion
+
+    Raises
+    ------
+    SceneError
+        A ``start``/``stop`` outside the clip, a clip with no clean motion, clips that
+        cannot be spliced (other skeleton, too short for the blend).
+    bpfsim.mocap.MocapError
+        A malformed motion file (names the file and line).
+    """
+    from bpfsim.bodyfit import clip_configurations, fit_body_model, mocap_joint_centres
+    from bpfsim.mocap import first_clean_frame, load_clip
+    from bpfsim.mocap.splice import splice
+
+    clips, firsts, src_fps = [], [], []
+    for i, cs in enumerate(spec.clips):
+        key = f"clip[{i}]"
+        clip = load_clip(cs.path, asf=cs.asf)
+        lo, hi = clip.first_frame, clip.first_frame + clip.n_frames
+        a = lo if cs.start is None else cs.start
+        b = hi if cs.stop is None else cs.stop
+        if not lo <= a < hi:
+            raise SceneError(spec.path, f"{key}.start", f"must be in {lo}..{hi - 1} (frames of {cs.path.name}), got {a}")
+        if not a < b <= hi:
+            raise SceneError(spec.path, f"{key}.stop", f"must be in {a + 1}..{hi} (frames of {cs.path.name}), got {b}")
+        clip = clip.slice(a - lo, b - lo)
+        try:
+            clip = clip.slice(first_clean_frame(clip), None)
+        except ValueError as exc:
+            raise SceneError(spec.path, key, str(exc)) from None
+        firsts.append(clip.first_frame)
+        src_fps.append(clip.fps)
+        clips.append(clip.resample(spec.fps))
+    try:
+        motion = splice(clips, spec.splice.blend_frames)
+    except ValueError as exc:
+        raise SceneError(spec.path, "splice.blend_frames", str(exc)) from None
+    motion = _place(motion, spec.placement)
+
+    body = fit_body_model(motion)
+    configs = clip_configurations(motion)
+    joints = mocap_joint_centres(motion)
+    labels = tuple(spec.clips[k].activity for k in motion.source_clip)
+    firsts, src_fps = np.array(firsts), np.array(src_fps)
+    source_frame = firsts[motion.source_clip] + np.rint(
+        motion.source_row * src_fps[motion.source_clip] / spec.fps).astype(np.int64)
+    for a in (configs, joints, source_frame):
+        a.flags.writeable = False
+    return Motion(clip=motion, body=body, configs=configs, joints=joints, labels=labels,
+                  source_clip=motion.source_clip, source_frame=source_frame, fps=spec.fps)
+
+
+# --------------------------------------------------------------------------- cameras
+def scale_camera(cam, width: int, height: int):
+    """The camera at another image size: same view, ``K`` scaled about pixel centres.
+
+    With pixel (0, 0) at the centre of the top-left pixel (:mod:`tracker.camera`), a
+    point at ``u`` px maps to ``(u + 0.5) * s - 0.5``; focal lengths and skew scale
+    by ``s``.
+
+    Parameters
+    ----------
+    cam : tracker.camera.Camera
+    width, height : int
+        New image size, px.
+
+    Returns
+    -------
+    tracker.camera.Camera
+    """
+    if (width, height) == (cam.width, cam.height):
+        return cam
+    sx, sy = width / cam.width, height / cam.height
+    K = np.array(cam.K, dtype=float)
+    K[0, 0] *= sx
+    K[0, 1] *= sx
+    K[0, 2] = (K[0, 2] + 0.5) * sx - 0.5
+    K[1, 1] *= sy
+    K[1, 2] = (K[1, 2] + 0.5) * sy - 0.5
+    return dataclasses.replace(cam, K=K, width=int(width), height=int(height))
+
+
+def build_cameras(rig: RigSpec) -> list:
+    """The scene's cameras: the rig's first ``rig.cameras`` at ``rig.width x rig.height``.
+
+    Presets are built at the requested size; calibration files are scaled with
+    :func:`scale_camera`.
+
+    Returns
+    -------
+    list of tracker.camera.Camera
+    """
+    if rig.preset is not None:
+        cams = _rig_cameras(rig.preset, None, rig.width, rig.height)
+    else:
+        cams = _rig_cameras(None, rig.calibration)
+    return [scale_camera(c, rig.width, rig.height) for c in cams[:rig.cameras]]

@@ -1,0 +1,645 @@
+"""Sequence files: one MCAP per rendered sequence, written atomically, read back whole.
+
+A *sequence* is what the harness hands the tracker: the calibrated cameras, the
+subject's body model, and per frame the images, silhouettes and edge maps of every
+camera plus the ground truth. :class:`SequenceWriter` writes it, :func:`read_sequence`
+loads it into a :class:`Sequence` with every array in memory (the tracker preloads
+before it is timed).
+
+File layout
+-----------
+Metadata records (MCAP ``Metadata``; every value a string):
+
+===============  ===========================================================================
+``scene``        ``toml``: the scene file verbatim; ``json``: the parsed :class:`~bpfsim.scene.SceneSpec`
+``body_model``   ``json``: :meth:`tracker.body.BodyModel.to_dict`
+``cameras``      ``json``: list of :meth:`tracker.camera.Camera.to_dict` (full calibration,
+                 extrinsics included)
+``sequence``     ``fps``, ``frame_count``, ``labels`` (JSON list, one per frame),
+                 ``joints`` (JSON list of joint names), ``cameras`` (JSON list of names),
+                 ``width``, ``height``, ``software`` (``"bpf 0.1.0"``)
+===============  ===========================================================================
+
+Channels, camera ``i`` counting from 0 (protobuf = Foxglove schemas, JSON = JSON
+schema ``bpf.*``):
+
+======================  ===========================  =======================================
+topic                   schema                       content
+======================  ===========================  =======================================
+``/cam{i}/calibration`` ``foxglove.CameraCalibration`` K, D (``plumb_bob``), R = I, P = [K|0],
+                                                     size; frame_id ``cam{i}``; once, t = 0
+``/tf``                 ``foxglove.FrameTransforms``  ``world`` -> ``cam{i}`` for every camera
+                                                     (camera pose in the world); once, t = 0
+``/cam{i}/image``       ``foxglove.CompressedImage``  RGB image, ``png``
+``/cam{i}/silhouette``  ``foxglove.CompressedImage``  silhouette, grey ``png``, values {0, 255}
+``/cam{i}/edges``       ``foxglove.CompressedImage``  edge map, grey ``png``, uint8
+``/gt/config``          ``bpf.GtConfig`` (JSON)       ``{"frame": f, "x": [31 floats]}``
+``/gt/joints``          ``bpf.GtJoints`` (JSON)       ``{"frame": f, "joints": [[x, y, z] * 15]}``, m
+``/gt/activity``        ``bpf.GtActivity`` (JSON)     ``{"frame": f, "label": "walk"}``
+======================  ===========================  =======================================
+
+Per-frame messages have ``log_time = publish_time = round(f / fps * 1e9)`` ns and the
+MCAP ``sequence`` number ``f``. Floats in JSON use Python's shortest round-trip repr,
+so ground truth reads back bit-identical; PNG is lossless.
+
+Atomic write: the writer fills ``.NAME.partial`` in the destination folder and
+``os.replace``-s it to ``NAME`` only after the MCAP footer is written. On an
+exception (or :meth:`SequenceWriter.abort`) the partial file is deleted, so a file
+with the final name is always complete.
+
+Errors from :func:`read_sequence` are ``ValueError`` s that start with the file path:
+not an MCAP, truncated or corrupt, a missing metadata record or channel, a frame
+missing from a channel.
+"""
+
+from __future__ import annotations
+
+import json
+import os
+from concurrent.futures import ThreadPoolExecutor
+from dataclasses import dataclass
+from importlib.metadata import PackageNotFoundError, version
+from pathlib import Path
+from typing import Any, Sequence as Seq
+
+import cv2
+import numpy as np
+
+__all__ = ["SOFTWARE", "SequenceWriter", "EncodedFrame", "encode_frame", "encode_png", "decode_png",
+           "Sequence", "read_sequence", "Frame", "read_frame", "JsonDecoderFactory", "IMAGE_KINDS", "PNG_PARAMS"]
+
+try:
+    SOFTWARE = f"bpf {version('bpf')}"
+except PackageNotFoundError:  # running from a tree that is not installed
+    SOFTWARE = "bpf 0.1.0"
+
+#: per-camera image channels, in the order of :class:`EncodedFrame`'s fields
+IMAGE_KINDS = ("image", "silhouette", "edges")
+#: ``cv2.imencode`` parameters for every PNG (OpenCV's default compression is the fastest here)
+PNG_PARAMS: list[int] = []
+
+_JSON_SCHEMAS = {
+    "/gt/config": ("bpf.GtConfig", {
+        "title": "bpf.GtConfig", "description": "Ground-truth 31-D body configuration (tracker.body)",
+        "type": "object", "properties": {
+            "frame": {"type": "integer"},
+            "x": {"type": "array", "items": {"type": "number"}, "minItems": 31, "maxItems": 31}},
+        "required": ["frame", "x"]}),
+    "/gt/joints": ("bpf.GtJoints", {
+        "title": "bpf.GtJoints", "description": "Ground-truth joint centres (tracker.body.JOINTS order), world, m",
+        "type": "object", "properties": {
+            "frame": {"type": "integer"},
+            "joints": {"type": "array", "items": {"type": "array", "items": {"type": "number"},
+                                                   "minItems": 3, "maxItems": 3}}},
+        "required": ["frame", "joints"]}),
+    "/gt/activity": ("bpf.GtActivity", {
+        "title": "bpf.GtActivity", "description": "Activity label of the frame",
+        "type": "object", "properties": {"frame": {"type": "integer"}, "label": {"type": "string"}},
+        "required": ["frame", "label"]}),
+}
+
+
+# ------------------------------------------------------------------------------ PNG
+def encode_png(a: np.ndarray) -> bytes:
+    """PNG bytes of a uint8 image: ``(H, W)`` grey or ``(H, W, 3)`` **RGB**."""
+    a = np.asarray(a)
+    if a.dtype != np.uint8 or a.ndim not in (2, 3) or (a.ndim == 3 and a.shape[2] != 3):
+        raise ValueError(f"encode_png: need uint8 (H, W) or (H, W, 3), got {a.dtype} {a.shape}")
+    if a.ndim == 3:
+        a = cv2.cvtColor(a, cv2.COLOR_RGB2BGR)
+    ok, buf = cv2.imencode(".png", a, PNG_PARAMS)
+    if not ok:  # pragma: no cover - cv2 failure
+        raise ValueError("encode_png: cv2.imencode failed")
+    return buf.tobytes()
+
+
+def decode_png(data: bytes, out: np.ndarray | None = None) -> np.ndarray:
+    """Decode PNG bytes (colour comes back RGB); writes into ``out`` when given."""
+    a = cv2.imdecode(np.frombuffer(data, np.uint8), cv2.IMREAD_UNCHANGED)
+    if a is None:
+        raise ValueError("not a decodable PNG")
+    if a.ndim == 3:
+        a = cv2.cvtColor(a, cv2.COLOR_BGR2RGB)
+    if out is not None:
+        if out.shape != a.shape:
+            raise ValueError(f"PNG is {a.shape}, expected {out.shape}")
+        out[...] = a
+        return out
+    return a
+
+
+@dataclass(frozen=True)
+class EncodedFrame:
+    """PNG bytes of one frame, one entry per camera: ``image`` (RGB), ``silhouette``, ``edges``."""
+
+    image: tuple[bytes, ...]
+    silhouette: tuple[bytes, ...]
+    edges: tuple[bytes, ...]
+
+
+def encode_frame(images: np.ndarray, silhouettes: np.ndarray, edges: np.ndarray) -> EncodedFrame:
+    """PNG-encode one frame (thread-safe; cv2 releases the GIL while encoding).
+
+    Parameters
+    ----------
+    images : (C, H, W, 3) uint8
+        RGB images.
+    silhouettes : (C, H, W) uint8
+        Silhouettes, {0, 255}.
+    edges : (C, H, W) uint8
+        Edge maps.
+    """
+    return EncodedFrame(tuple(encode_png(a) for a in images), tuple(encode_png(a) for a in silhouettes),
+                        tuple(encode_png(a) for a in edges))
+
+
+# --------------------------------------------------------------------------- writer
+def _foxglove():
+    from foxglove_schemas_protobuf.CameraCalibration_pb2 import CameraCalibration
+    from foxglove_schemas_protobuf.CompressedImage_pb2 import CompressedImage
+    from foxglove_schemas_protobuf.FrameTransform_pb2 import FrameTransform
+    from foxglove_schemas_protobuf.FrameTransforms_pb2 import FrameTransforms
+
+    return CameraCalibration, CompressedImage, FrameTransform, FrameTransforms
+
+
+def _time_ns(frame: int, fps: float) -> int:
+    return int(round(frame / fps * 1e9))
+
+
+def _timestamp(ns: int):
+    from google.protobuf.timestamp_pb2 import Timestamp
+
+    return Timestamp(seconds=ns // 1_000_000_000, nanos=ns % 1_000_000_000)
+
+
+def _dumps(obj) -> str:
+    return json.dumps(obj, separators=(",", ":"), allow_nan=False)
+
+
+class SequenceWriter:
+    """Write one sequence MCAP (see the module docs); use as a context manager.
+
+    Parameters
+    ----------
+    path : str or os.PathLike
+        Final file name; its folder must exist.
+    scene_toml : str
+        The scene file's text.
+    scene : dict
+        The parsed scene (:meth:`bpfsim.scene.SceneSpec.to_dict`), JSON-ready.
+    body : tracker.body.BodyModel
+    cameras : list of tracker.camera.Camera
+        Every camera must have the same image size.
+    fps : float
+        Frame rate, Hz.
+
+    Frames go in with :meth:`write_frame` in order ``0, 1, ...``. Leaving the ``with``
+    block normally calls :meth:`close` (finish and rename); leaving it by an exception
+    calls :meth:`abort` (delete the partial file).
+    """
+
+    def __init__(self, path, *, scene_toml: str, scene: dict, body, cameras: Seq, fps: float):
+        from mcap.well_known import MessageEncoding, SchemaEncoding
+        from mcap.writer import CompressionType, Writer
+        from mcap_protobuf.schema import build_file_descriptor_set
+
+        self.path = Path(path)
+        cameras = list(cameras)
+        if not cameras:
+            raise ValueError(f"{self.path}: no cameras")
+        sizes = {(c.width, c.height) for c in cameras}
+        if len(sizes) != 1:
+            raise ValueError(f"{self.path}: cameras differ in image size: {sorted(sizes)}")
+        if not (np.isfinite(fps) and fps > 0):
+            raise ValueError(f"{self.path}: fps must be positive, got {fps}")
+        self.cameras, self.fps = cameras, float(fps)
+        self.width, self.height = sizes.pop()
+        self.n_frames = 0
+        self._labels: list[str] = []
+        self._scene_toml, self._scene, self._body = scene_toml, scene, body
+        self.tmp = self.path.with_name(f".{self.path.name}.partial")
+        self._file = open(self.tmp, "wb")
+        self._done = False
+        try:
+            self._w = Writer(self._file, compression=CompressionType.NONE, chunk_size=4 * 1024 * 1024)
+            self._w.start(profile="", library=SOFTWARE)
+            CameraCalibration, CompressedImage, FrameTransform, FrameTransforms = _foxglove()
+            self._CompressedImage = CompressedImage
+
+            def proto_schema(cls) -> int:
+                return self._w.register_schema(name=cls.DESCRIPTOR.full_name, encoding=SchemaEncoding.Protobuf,
+                                               data=build_file_descriptor_set(cls).SerializeToString())
+
+            s_cal, s_img, s_tfs = proto_schema(CameraCalibration), proto_schema(CompressedImage), \
+                proto_schema(FrameTransforms)
+            self._ch: dict[str, int] = {}
+            for i in range(len(cameras)):
+                self._ch[f"/cam{i}/calibration"] = self._w.register_channel(
+                    f"/cam{i}/calibration", MessageEncoding.Protobuf, s_cal)
+                for kind in IMAGE_KINDS:
+                    self._ch[f"/cam{i}/{kind}"] = self._w.register_channel(
+                        f"/cam{i}/{kind}", MessageEncoding.Protobuf, s_img)
+            self._ch["/tf"] = self._w.register_channel("/tf", MessageEncoding.Protobuf, s_tfs)
+            for topic, (name, schema) in _JSON_SCHEMAS.items():
+                sid = self._w.register_schema(name=name, encoding=SchemaEncoding.JSONSchema,
+                                              data=json.dumps(schema).encode())
+                self._ch[topic] = self._w.register_channel(topic, MessageEncoding.JSON, sid)
+
+            # static messages at t = 0
+            tfs = FrameTransforms()
+            for i, cam in enumerate(cameras):
+                K = cam.K
+                P = np.hstack([K, np.zeros((3, 1))])
+                msg = CameraCalibration(timestamp=_timestamp(0), frame_id=f"cam{i}", width=cam.width,
+                                        height=cam.height, distortion_model="plumb_bob",
+                                        D=[float(v) for v in cam.dist], K=K.ravel().tolist(),
+                                        R=np.eye(3).ravel().tolist(), P=P.ravel().tolist())
+                self._add(f"/cam{i}/calibration", msg.SerializeToString(), 0, 0)
+                tf = tfs.transforms.add()
+                tf.timestamp.CopyFrom(_timestamp(0))
+                tf.parent_frame_id, tf.child_frame_id = "world", f"cam{i}"
+                c = cam.centre
+                tf.translation.x, tf.translation.y, tf.translation.z = (float(v) for v in c)
+                qx, qy, qz, qw = _quat_xyzw(cam.R.T)  # camera axes in the world
+                tf.rotation.x, tf.rotation.y, tf.rotation.z, tf.rotation.w = qx, qy, qz, qw
+            self._add("/tf", tfs.SerializeToString(), 0, 0)
+        except BaseException:
+            self.abort()
+            raise
+
+    # ------------------------------------------------------------------ writing
+    def _add(self, topic: str, data: bytes, t_ns: int, seq: int) -> None:
+        self._w.add_message(channel_id=self._ch[topic], log_time=t_ns, data=data, publish_time=t_ns,
+                            sequence=seq)
+
+    def write_frame(self, index: int, frame: EncodedFrame, config: np.ndarray, joints: np.ndarray,
+                    activity: str) -> None:
+        """Append frame ``index`` (must be the number of frames written so far).
+
+        Parameters
+        ----------
+        index : int
+        frame : EncodedFrame
+            PNGs of every camera (:func:`encode_frame`).
+        config : (31,) ndarray
+            Ground-truth configuration.
+        joints : (15, 3) ndarray, m
+            Ground-truth joint centres, world frame.
+        activity : str
+            Activity label.
+        """
+        if self._done:
+            raise ValueError(f"{self.path}: writer is closed")
+        if index != self.n_frames:
+            raise ValueError(f"{self.path}: frames must be written in order; expected {self.n_frames}, got {index}")
+        C = len(self.cameras)
+        for kind in IMAGE_KINDS:
+            if len(getattr(frame, kind)) != C:
+                raise ValueError(f"{self.path}: frame {index}: {len(getattr(frame, kind))} {kind} PNGs for {C} cameras")
+        config = np.asarray(config, dtype=float)
+        joints = np.asarray(joints, dtype=float)
+        if config.shape != (31,) or joints.shape != (15, 3):
+            raise ValueError(f"{self.path}: frame {index}: config must be (31,), joints (15, 3); "
+                             f"got {config.shape}, {joints.shape}")
+        t = _time_ns(index, self.fps)
+        ts = _timestamp(t)
+        for i in range(C):
+            for kind in IMAGE_KINDS:
+                msg = self._CompressedImage(timestamp=ts, frame_id=f"cam{i}", data=getattr(frame, kind)[i],
+                                            format="png")
+                self._add(f"/cam{i}/{kind}", msg.SerializeToString(), t, index)
+        self._add("/gt/config", _dumps({"frame": index, "x": config.tolist()}).encode(), t, index)
+        self._add("/gt/joints", _dumps({"frame": index, "joints": joints.tolist()}).encode(), t, index)
+        self._add("/gt/activity", _dumps({"frame": index, "label": str(activity)}).encode(), t, index)
+        self._labels.append(str(activity))
+        self.n_frames += 1
+
+    def close(self) -> Path:
+        """Write the metadata and the MCAP footer, then move the file to its final name."""
+        if self._done:
+            return self.path
+        try:
+            from tracker.body import JOINTS
+
+            self._w.add_metadata("scene", {"toml": self._scene_toml, "json": _dumps(self._scene)})
+            self._w.add_metadata("body_model", {"json": _dumps(self._body.to_dict())})
+            self._w.add_metadata("cameras", {"json": _dumps([c.to_dict() for c in self.cameras])})
+            self._w.add_metadata("sequence", {
+                "fps": repr(self.fps), "frame_count": str(self.n_frames), "labels": _dumps(self._labels),
+                "joints": _dumps(list(JOINTS)), "cameras": _dumps([c.name for c in self.cameras]),
+                "width": str(self.width), "height": str(self.height), "software": SOFTWARE})
+            self._w.finish()
+            self._file.flush()
+            os.fsync(self._file.fileno())
+            self._file.close()
+            os.replace(self.tmp, self.path)
+            self._done = True
+        except BaseException:
+            self.abort()
+            raise
+        return self.path
+
+    def abort(self) -> None:
+        """Stop writing and delete the partial file (no output appears)."""
+        self._done = True
+        try:
+            self._file.close()
+        except Exception:  # pragma: no cover - close after a failed write
+            pass
+        try:
+            os.unlink(self.tmp)
+        except FileNotFoundError:
+            pass
+
+    def __enter__(self) -> "SequenceWriter":
+        return self
+
+    def __exit__(self, exc_type, exc, tb) -> None:
+        if exc_type is None:
+            self.close()
+        else:
+            self.abort()
+
+
+def _quat_xyzw(R: np.ndarray) -> tuple[float, float, float, float]:
+    from scipy.spatial.transform import Rotation
+
+    return tuple(float(v) for v in Rotation.from_matrix(R).as_quat())
+
+
+# --------------------------------------------------------------------------- reader
+class JsonDecoderFactory:
+    """``mcap`` decoder factory for JSON messages (``message_encoding == "json"``): bytes -> object."""
+
+    def decoder_for(self, message_encoding: str, schema) -> Any:
+        if message_encoding != "json":
+            return None
+        return lambda data: json.loads(data)
+
+
+@dataclass(frozen=True, eq=False)
+class Sequence:
+    """A whole sequence in memory (see :func:`read_sequence`).
+
+    Attributes
+    ----------
+    path : Path
+    cameras : list of tracker.camera.Camera
+    body : tracker.body.BodyModel
+    fps : float
+    labels : list of str, length F
+    gt_config : (F, 31) ndarray
+    gt_joints : (F, 15, 3) ndarray, m, world frame
+    silhouettes : (F, C, H, W) uint8, {0, 255}
+    edges : (F, C, H, W) uint8
+    images : (F, C, H, W, 3) uint8 RGB, or None when not loaded
+    scene : dict
+        The parsed scene (``SceneSpec.to_dict``).
+    scene_toml : str
+        The scene file's text.
+    software : str
+        Writer version, e.g. ``"bpf 0.1.0"``.
+    """
+
+    path: Path
+    cameras: list
+    body: Any
+    fps: float
+    labels: list
+    gt_config: np.ndarray
+    gt_joints: np.ndarray
+    silhouettes: np.ndarray
+    edges: np.ndarray
+    images: np.ndarray | None
+    scene: dict
+    scene_toml: str
+    software: str
+
+    @property
+    def n_frames(self) -> int:
+        """Number of frames ``F``."""
+        return self.gt_config.shape[0]
+
+    @property
+    def n_cameras(self) -> int:
+        """Number of cameras ``C``."""
+        return len(self.cameras)
+
+
+def read_sequence(path, load_images: bool = False, threads: int | None = None) -> Sequence:
+    """Load a sequence MCAP written by :class:`SequenceWriter`.
+
+    Parameters
+    ----------
+    path : str or os.PathLike
+    load_images : bool, optional
+        Also decode the RGB images (large); otherwise ``images`` is None.
+    threads : int, optional
+        PNG decoding threads (default: one per CPU).
+
+    Returns
+    -------
+    Sequence
+
+    Raises
+    ------
+    FileNotFoundError
+        No such file.
+    ValueError
+        Starting with the path: not an MCAP, truncated or corrupt, a missing
+        metadata record or channel, frames missing from a channel.
+    """
+    from mcap.exceptions import McapError
+    from mcap.reader import make_reader
+    from mcap_protobuf.decoder import DecoderFactory
+
+    from tracker.body import BodyModel
+    from tracker.camera import Camera
+
+    path = Path(path)
+    if not path.is_file():
+        raise FileNotFoundError(f"{path}: no such sequence file")
+    _check_magic(path)
+    with open(path, "rb") as f:
+        try:
+            reader = make_reader(f, decoder_factories=[DecoderFactory(), JsonDecoderFactory()])
+            meta = {m.name: m.metadata for m in reader.iter_metadata()}
+            for name in ("scene", "body_model", "cameras", "sequence"):
+                if name not in meta:
+                    raise ValueError(f"{path}: missing metadata record '{name}' (not a bpf sequence?)")
+            seq_meta = meta["sequence"]
+            F = int(seq_meta["frame_count"])
+            fps = float(seq_meta["fps"])
+            labels_meta = json.loads(seq_meta["labels"])
+            cameras = [Camera.from_dict(d) for d in json.loads(meta["cameras"]["json"])]
+            body = BodyModel.from_dict(json.loads(meta["body_model"]["json"]))
+            scene = json.loads(meta["scene"]["json"])
+            C = len(cameras)
+            H, W = cameras[0].height, cameras[0].width
+
+            summary = reader.get_summary()
+            topics = {ch.topic for ch in summary.channels.values()} if summary else set()
+            kinds = ("image", "silhouette", "edges") if load_images else ("silhouette", "edges")
+            want = [f"/cam{i}/{k}" for i in range(C) for k in kinds] + ["/gt/config", "/gt/joints", "/gt/activity"]
+            missing = [t for t in want if t not in topics]
+            if missing:
+                raise ValueError(f"{path}: missing channel(s) {', '.join(missing)}")
+
+            pngs = {(i, k): [None] * F for i in range(C) for k in kinds}
+            gt_config = np.full((F, 31), np.nan)
+            gt_joints = np.full((F, 15, 3), np.nan)
+            labels: list = [None] * F
+            seen = {t: 0 for t in want}
+            for _schema, channel, message, decoded in reader.iter_decoded_messages(topics=want):
+                fr = message.sequence
+                if not 0 <= fr < F:
+                    raise ValueError(f"{path}: {channel.topic}: frame {fr} outside 0..{F - 1}")
+                seen[channel.topic] += 1
+                topic = channel.topic
+                if topic == "/gt/config":
+                    gt_config[fr] = decoded["x"]
+                elif topic == "/gt/joints":
+                    gt_joints[fr] = decoded["joints"]
+                elif topic == "/gt/activity":
+                    labels[fr] = decoded["label"]
+                else:
+                    _, cam, kind = topic.split("/")
+                    pngs[(int(cam[3:]), kind)][fr] = decoded.data
+        except McapError as exc:
+            raise ValueError(f"{path}: corrupt or truncated MCAP: {exc}") from None
+        except (KeyError, TypeError, json.JSONDecodeError) as exc:
+            raise ValueError(f"{path}: malformed bpf sequence: {exc!r}") from None
+    short = {t: n for t, n in seen.items() if n != F}
+    if short:
+        t, n = next(iter(short.items()))
+        raise ValueError(f"{path}: channel {t} has {n} messages for {F} frames (truncated?)")
+    if labels != labels_meta:
+        raise ValueError(f"{path}: /gt/activity disagrees with the sequence metadata labels")
+
+    sil = np.empty((F, C, H, W), np.uint8)
+    edges = np.empty((F, C, H, W), np.uint8)
+    images = np.empty((F, C, H, W, 3), np.uint8) if load_images else None
+    out = {"silhouette": sil, "edges": edges, "image": images}
+    jobs = [(data, out[k], fr, i) for (i, k), lst in pngs.items() for fr, data in enumerate(lst)]
+
+    def work(job):
+        data, arr, fr, i = job
+        try:
+            decode_png(data, arr[fr, i])
+        except ValueError as exc:
+            raise ValueError(f"{path}: frame {fr} camera {i}: {exc}") from None
+
+    with ThreadPoolExecutor(max_workers=threads or os.cpu_count() or 1) as pool:
+        for _ in pool.map(work, jobs, chunksize=16):
+            pass
+    for a in (gt_config, gt_joints, sil, edges) + ((images,) if load_images else ()):
+        a.flags.writeable = False
+    return Sequence(path=path, cameras=cameras, body=body, fps=fps, labels=labels, gt_config=gt_config,
+                    gt_joints=gt_joints, silhouettes=sil, edges=edges, images=images, scene=scene,
+                    scene_toml=meta["scene"]["toml"], software=seq_meta.get("software", ""))
+
+
+@dataclass(frozen=True, eq=False)
+class Frame:
+    """One frame of a sequence (see :func:`read_frame`).
+
+    Attributes
+    ----------
+    index : int
+    cameras : list of tracker.camera.Camera
+    label : str
+    gt_config : (31,) ndarray
+    gt_joints : (15, 3) ndarray, m, world frame
+    images : (C, H, W, 3) uint8 RGB
+    silhouettes : (C, H, W) uint8
+    edges : (C, H, W) uint8
+    """
+
+    index: int
+    cameras: list
+    label: str
+    gt_config: np.ndarray
+    gt_joints: np.ndarray
+    images: np.ndarray
+    silhouettes: np.ndarray
+    edges: np.ndarray
+
+
+def read_frame(path, frame: int) -> Frame:
+    """Load one frame (every camera's images and the ground truth) without reading the rest.
+
+    Parameters
+    ----------
+    path : str or os.PathLike
+    frame : int
+        Frame index, ``0 <= frame < F``.
+
+    Raises
+    ------
+    FileNotFoundError, ValueError
+        As :func:`read_sequence`; also a frame index out of range.
+    """
+    from mcap.exceptions import McapError
+    from mcap.reader import make_reader
+    from mcap_protobuf.decoder import DecoderFactory
+
+    from tracker.camera import Camera
+
+    path = Path(path)
+    if not path.is_file():
+        raise FileNotFoundError(f"{path}: no such sequence file")
+    _check_magic(path)
+    with open(path, "rb") as f:
+        try:
+            reader = make_reader(f, decoder_factories=[DecoderFactory(), JsonDecoderFactory()])
+            meta = {m.name: m.metadata for m in reader.iter_metadata()}
+            if "sequence" not in meta or "cameras" not in meta:
+                raise ValueError(f"{path}: missing metadata record 'sequence' or 'cameras' (not a bpf sequence?)")
+            F, fps = int(meta["sequence"]["frame_count"]), float(meta["sequence"]["fps"])
+            if isinstance(frame, bool) or not isinstance(frame, (int, np.integer)) or not 0 <= frame < F:
+                raise ValueError(f"{path}: frame must be in 0..{F - 1}, got {frame!r}")
+            frame = int(frame)
+            cameras = [Camera.from_dict(d) for d in json.loads(meta["cameras"]["json"])]
+            C, H, W = len(cameras), cameras[0].height, cameras[0].width
+            want = [f"/cam{i}/{k}" for i in range(C) for k in IMAGE_KINDS] + ["/gt/config", "/gt/joints",
+                                                                               "/gt/activity"]
+            t = _time_ns(frame, fps)
+            got = {}
+            for _s, channel, message, decoded in reader.iter_decoded_messages(topics=want, starting_at=t,
+                                                                               ending_at=t):
+                if message.sequence == frame:
+                    got[channel.topic] = decoded
+        except McapError as exc:
+            raise ValueError(f"{path}: corrupt or truncated MCAP: {exc}") from None
+    missing = [t for t in want if t not in got]
+    if missing:
+        raise ValueError(f"{path}: frame {frame}: no message on {', '.join(missing)}")
+    images = np.empty((C, H, W, 3), np.uint8)
+    sil = np.empty((C, H, W), np.uint8)
+    edges = np.empty((C, H, W), np.uint8)
+    for i in range(C):
+        for kind, arr in (("image", images), ("silhouette", sil), ("edges", edges)):
+            try:
+                decode_png(got[f"/cam{i}/{kind}"].data, arr[i])
+            except ValueError as exc:
+                raise ValueError(f"{path}: frame {frame} /cam{i}/{kind}: {exc}") from None
+    return Frame(index=frame, cameras=cameras, label=got["/gt/activity"]["label"],
+                 gt_config=np.asarray(got["/gt/config"]["x"], float),
+                 gt_joints=np.asarray(got["/gt/joints"]["joints"], float),
+                 images=images, silhouettes=sil, edges=edges)
+
+
+def _check_magic(path: Path) -> None:
+    with open(path, "rb") as f:
+        if f.read(8) != _MAGIC:
+            raise ValueError(f"{path}: not an MCAP file")
+        f.seek(0, os.SEEK_END)
+        if f.tell() < 16:
+            raise ValueError(f"{path}: truncated MCAP (no footer); was the writer interrupted?")
+        f.seek(-8, os.SEEK_END)
+        if f.read(8) != _MAGIC:
+            raise ValueError(f"{path}: truncated MCAP (no footer); was the writer interrupted?")
+
+
+_MAGIC = b"\x89MCAP0\r\n"

@@ -1,0 +1,217 @@
+"""Tests for bpfsim.generate and the generate / contact-sheet commands: scene -> MCAP -> arrays."""
+
+from __future__ import annotations
+
+import dataclasses
+from pathlib import Path
+
+import cv2
+import numpy as np
+import pytest
+
+from bpfsim.evidence import silhouette_and_edges
+from bpfsim.generate import GenerateStats, generate, prepare
+from bpfsim.render import FakeRenderer, Renderer
+from bpfsim.render.pyrender_backend import osmesa_library_available
+from bpfsim.scene import build_cameras, build_motion, load_scene
+from bpfsim.seqio import read_sequence
+from tracker.camera import project_all
+
+ROOT = Path(__file__).resolve().parents[2]
+SCENES = ROOT / "scenes"
+CMU = SCENES / "cmu"
+
+_OSMESA_OK, _OSMESA_WHY = osmesa_library_available()
+needs_osmesa = pytest.mark.skipif(not _OSMESA_OK, reason=_OSMESA_WHY)  # the reason names libosmesa6
+
+
+def tiny_scene(tmp_path: Path, backend: str = "fake", extra: str = "", stop: int = 15) -> Path:
+    """A few frames of 16_15 at 164 x 122 (a quarter of HumanEva's size)."""
+    path = tmp_path / "tiny.toml"
+    path.write_text(f'''
+name = "tiny"
+seed = 5
+[[clip]]
+path = "{(CMU / '16_15.amc').as_posix()}"
+activity = "walk"
+start = 3
+stop = {stop}
+[placement]
+centre = true
+heading_deg = 45.0
+[rig]
+width = 164
+height = 122
+[render]
+backend = "{backend}"
+{extra}''')
+    return path
+
+
+def check_round_trip(spec, out: Path, renderer: Renderer) -> None:
+    motion = build_motion(spec)
+    cams = build_cameras(spec.rig)
+    seq = read_sequence(out, load_images=True)
+    F = motion.n_frames
+    assert seq.n_frames == F and seq.fps == spec.fps and seq.labels == list(motion.labels)
+    np.testing.assert_array_equal(seq.gt_config, motion.configs)
+    np.testing.assert_array_equal(seq.gt_joints, motion.joints)
+    assert [c.to_dict() for c in seq.cameras] == [c.to_dict() for c in cams]
+    # BodyModel renormalises its hinge axes on construction, which may move their last bit
+    for k, v in motion.body.to_dict().items():
+        if k == "name":
+            assert seq.body.name == v
+        else:
+            np.testing.assert_allclose(seq.body.to_dict()[k], v, rtol=0, atol=1e-15)
+    assert seq.scene["name"] == spec.name and seq.scene_toml == spec.text
+    for f in range(F):
+        frame = renderer.render(motion.body, motion.configs[f], cams)
+        sil, edges = silhouette_and_edges(frame["image"], frame["silhouette"])
+        np.testing.assert_array_equal(seq.silhouettes[f], sil)
+        np.testing.assert_array_equal(seq.edges[f], edges)
+        np.testing.assert_array_equal(seq.images[f], frame["image"])
+
+
+def test_round_trip_fake(tmp_path):
+    spec = load_scene(tiny_scene(tmp_path))
+    stats = GenerateStats()
+    out = generate(spec, tmp_path / "out" / "tiny.mcap", stats=stats)
+    assert stats.frames == 6 and stats.cameras == 4 and stats.fps > 0
+    assert sorted(p.name for p in out.parent.iterdir()) == ["tiny.mcap"]
+    with FakeRenderer() as r:
+        check_round_trip(spec, out, r)
+
+
+@pytest.mark.osmesa
+@needs_osmesa
+def test_round_trip_pyrender(tmp_path):
+    from bpfsim.render import PyrenderRenderer
+
+    spec = load_scene(tiny_scene(tmp_path, backend="pyrender", stop=9))
+    out = generate(spec, tmp_path / "tiny.mcap")
+    with PyrenderRenderer() as r:
+        check_round_trip(spec, out, r)
+
+
+class FailingRenderer(Renderer):
+    """The fake renderer, except that it raises on its ``fail_at``-th frame (from 0)."""
+
+    def __init__(self, fail_at: int):
+        self.inner, self.fail_at, self.calls, self.closed = FakeRenderer(), fail_at, 0, False
+
+    def render(self, model, x, cameras, *, with_depth=False):
+        if self.calls == self.fail_at:
+            raise RuntimeError(f"renderer failed on frame {self.calls}")
+        self.calls += 1
+        return self.inner.render(model, x, cameras, with_depth=with_depth)
+
+    def close(self):
+        self.closed = True
+
+
+def test_failure_mid_write_leaves_nothing(tmp_path):
+    spec = load_scene(tiny_scene(tmp_path))
+    out_dir = tmp_path / "out"
+    out_dir.mkdir()
+    with pytest.raises(RuntimeError, match="frame 3"):
+        generate(spec, out_dir / "tiny.mcap", renderer=FailingRenderer(3))
+    assert list(out_dir.iterdir()) == []  # no output, no partial file
+    # an older complete file of that name survives a failed rewrite untouched
+    good = generate(spec, out_dir / "tiny.mcap", frames=2)
+    before = good.read_bytes()
+    with pytest.raises(RuntimeError):
+        generate(spec, good, renderer=FailingRenderer(1))
+    assert sorted(p.name for p in out_dir.iterdir()) == ["tiny.mcap"] and good.read_bytes() == before
+
+
+def test_degradations_seeded_and_prefix_stable(tmp_path):
+    spec = load_scene(tiny_scene(tmp_path, extra="[degradations]\nnoise_sigma = 3.0\nholes = 2\nblobs = 1\n"
+                                                 "shadow = true\n"))
+    a = read_sequence(generate(spec, tmp_path / "a.mcap", frames=3, workers=1), load_images=True)
+    b = read_sequence(generate(spec, tmp_path / "b.mcap", frames=5, workers=3), load_images=True)
+    c = read_sequence(generate(spec, tmp_path / "s.mcap", frames=3, workers=0), load_images=True)
+    np.testing.assert_array_equal(c.images, a.images)
+    np.testing.assert_array_equal(a.images, b.images[:3])
+    np.testing.assert_array_equal(a.silhouettes, b.silhouettes[:3])
+    (tmp_path / "clean").mkdir()
+    clean = read_sequence(generate(load_scene(tiny_scene(tmp_path / "clean")), tmp_path / "c.mcap", frames=3),
+                          load_images=True)
+    assert not np.array_equal(clean.images, a.images) and not np.array_equal(clean.silhouettes, a.silhouettes)
+
+
+def test_generate_checks_arguments(tmp_path):
+    spec = load_scene(tiny_scene(tmp_path))
+    with pytest.raises(ValueError, match=r"frames must be an integer in 1\.\.6"):
+        generate(spec, tmp_path / "x.mcap", frames=7)
+    with pytest.raises(ValueError, match="workers"):
+        generate(spec, tmp_path / "x.mcap", workers=-1)
+    assert not (tmp_path / "x.mcap").exists()
+
+
+def test_cli_generate_and_contact_sheet(tmp_path, capsys):
+    from bpfsim.cli import main
+
+    scene = tiny_scene(tmp_path)
+    out = tmp_path / "seq.mcap"
+    assert main(["generate", str(scene), "-o", str(out), "--frames", "3", "--no-progress"]) == 0
+    assert "3 frames x 4 cameras" in capsys.readouterr().out
+    sheet = tmp_path / "sheet.png"
+    assert main(["contact-sheet", str(out), "--frame", "2", "-o", str(sheet)]) == 0
+    img = cv2.imread(str(sheet))
+    assert img.shape[0] > 4 * 122 and img.shape[1] > 3 * 164
+    assert main(["contact-sheet", str(out), "--frame", "3", "-o", str(sheet)]) == 2
+    assert "frame must be in 0..2" in capsys.readouterr().err
+    bad = tmp_path / "bad.toml"
+    bad.write_text(scene.read_text().replace("[rig]", "[rig]\ncolour = 'red'"))
+    assert main(["generate", str(bad), "-o", str(tmp_path / "bad.mcap")]) == 2
+    assert f"{bad}: unknown key 'rig.colour'" in capsys.readouterr().err
+    assert not (tmp_path / "bad.mcap").exists()
+
+
+# ------------------------------------------------------------ camera convention
+def joints_on_silhouettes(scene: str, renderer: Renderer, step: int = 5, width: int = 328, height: int = 245,
+                          mangle=None):
+    """Fraction of in-view (joint, camera, frame) triples whose GT joint projects onto the silhouette.
+
+    Every ``step``-th frame, at a reduced resolution (the preset builds K for it); the
+    silhouette is grown by 2 px (distance transform) for the tolerance.
+    """
+    spec = load_scene(SCENES / f"{scene}.toml")
+    spec = dataclasses.replace(spec, rig=dataclasses.replace(spec.rig, width=width, height=height))
+    motion = build_motion(spec)
+    cams = build_cameras(spec.rig)
+    hits = total = 0
+    for f in range(0, motion.n_frames, step):
+        sil = renderer.render(motion.body, motion.configs[f], cams)["silhouette"]
+        if mangle is not None:
+            sil = mangle(sil)
+        uv, depth = project_all(cams, motion.joints[f])
+        for c in range(len(cams)):
+            dist = cv2.distanceTransform(np.where(sil[c], 0, 255).astype(np.uint8), cv2.DIST_L2, 5)
+            for (u, v), z in zip(uv[c], depth[c]):
+                if z <= 0 or not (0 <= u <= width - 1 and 0 <= v <= height - 1):
+                    continue
+                total += 1
+                hits += dist[int(round(v)), int(round(u))] <= 2.0
+    return hits / total, total
+
+
+@pytest.mark.osmesa
+@needs_osmesa
+@pytest.mark.parametrize("scene", ["walk-s16", "combo-s16"])
+def test_camera_convention_pyrender(scene):
+    from bpfsim.render import PyrenderRenderer
+
+    with PyrenderRenderer() as r:
+        frac, n = joints_on_silhouettes(scene, r)
+    assert n > 1000 and frac >= 0.99, (frac, n)
+
+
+@pytest.mark.parametrize("scene", ["walk-s16", "combo-s16"])
+def test_camera_convention_fake(scene):
+    with FakeRenderer() as r:
+        frac, n = joints_on_silhouettes(scene, r, step=10)
+        assert n > 500 and frac >= 0.99, (frac, n)
+        # the check has teeth: a mirrored image (a sign error in x) fails it
+        frac, n = joints_on_silhouettes(scene, r, step=10, mangle=lambda s: s[:, :, ::-1])
+        assert frac < 0.5, frac

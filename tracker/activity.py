@@ -1,0 +1,941 @@
+"""Activity models: a shared PCA pose space, one HMM per activity, and HMM dispersion.
+
+This is section 2.2-2.3 of Darby, Li & Costen (ICPR 2008), "Behaviour based
+particle filtering".  Three layers, each usable on its own:
+
+:class:`ActivitySpace` -- the 13-D feature space (for ``eta = 4``)
+    A configuration ``x`` (31,) of :mod:`tracker.body` splits into the paper's
+    ``omega'`` (``x[OMEGA_INDEX]``: 6 global + 3 head elements) and 22 limb
+    angles (``x[LIMB_INDEX]``).  The limb angles, minus *the subject's own mean
+    limb vector*, are reduced by one PCA shared by all activities to
+    ``f`` (eta,).  The feature vector is ``z = (omega', f)`` (9 + eta,)::
+
+        f      = (wrap(limbs) - subject_mean - mean_) @ components_.T
+        limbs' = f @ components_ + mean_ + subject_mean
+
+    ``wrap`` puts every limb angle on the branch of the training data
+    (within pi of ``centre_``, the circular mean), so clips whose angles were
+    unwrapped onto different 2*pi branches still share one space; the
+    forward kinematics are unchanged by it.
+
+:class:`ActivityHMM` -- one activity's dynamics in ``f``
+    A ``hmmlearn.hmm.GaussianHMM`` (full covariances, ``implementation="log"``)
+    trained by Baum-Welch to convergence from k-means initial means, a flat
+    start distribution that is kept flat, and a uniform initial transition
+    matrix.  Each M-step is guarded: the covariance eigenvalues are floored at
+    ``min_covar`` (hmmlearn 0.3.3 applies ``min_covar`` only at
+    initialisation), a state that received no posterior mass keeps its
+    previous Gaussian, and every row of ``transmat_`` gets a tiny floor and is
+    renormalised (no all-zero rows).  Parameters are saved as ``.npz``
+    (never pickle).
+
+:class:`ActivityModels` -- everything the tracker loads
+    The named HMMs, the shared :class:`ActivitySpace` and two dispersion
+    covariances estimated from the same training clips at the tracking frame
+    rate: ``P_omega`` (9, 9) for ``omega'`` and ``P_full`` (31, 31) for plain
+    APF (second moments of frame-to-frame differences,
+    :func:`tracker.dynamics.estimate_P`).  :meth:`ActivityModels.save` writes a
+    directory of ``.npz`` files plus ``manifest.json``;
+    :func:`fit_activity_models` trains the whole set from configurations.
+
+:class:`HMMDynamics` -- the dispersion protocol of :mod:`tracker.dynamics`
+    Vectorised over particles; works straight from ``transmat_``, ``means_``,
+    ``covars_`` with Cholesky factors and log-determinants precomputed per
+    state (and per annealing scale).  The particle state is always the full
+    31-D ``x``; ``f`` is recomputed from ``x`` on every call, so the filter may
+    resample ``x`` and ``labels`` freely.
+
+    *First layer of a frame* (``r == R``, the temporal prediction).  Each
+    particle is assigned to a model uniformly at random (incoming labels are
+    ignored).  In that model the state most likely to be active after the
+    two-step sequence ``{E[f_{t-2}], f_{t-1}}`` is found by a two-step Viterbi
+    step::
+
+        s = argmax_j [ max_i (log pi_i + log N(E[f_{t-2}]; i) + log A_ij) + log N(f_{t-1}; j) ]
+
+    then one transition ``j' ~ A[s, :]`` and one emission
+    ``f_t ~ N(mu_j', Sigma_j')``.  ``omega'_t ~ N(omega'_{t-1}, P_omega)``.
+    ``E[f_{t-2}]`` comes from the estimates passed to :meth:`HMMDynamics.end_frame`
+    (the last two are kept; before two frames exist, ``x0`` stands in).
+
+    *Annealing layers* (``r < R``, after resampling).  In every model the
+    most likely active state of the particle's current ``f`` is
+    ``i*_m = argmax_i log N(f; mu_i, Sigma_i)`` -- a flat prior over states,
+    like the HMMs' own flat start distribution: after resampling the particle
+    carries no history that would favour a state.  The particle moves to model
+    ``m`` with probability proportional to ``N(f; mu_{i*_m}, Sigma_{i*_m})``
+    (the unscaled training densities, normalised across models in log space);
+    the chosen state does not transition and emits
+    ``f' ~ N(f, alpha^(R-r) Sigma_{i*})`` (its mean replaced by the current
+    ``f``), while ``omega' ~ N(omega', alpha^(R-r) P_omega)``.
+
+Subject means
+-------------
+Features always depend on *whose* mean limb vector is subtracted.  Training
+subjects use their mean over all their training frames (all activities).  A
+tracked subject's mean must come from that subject's **other** clips, never
+from the clip being tracked: e.g. for CMU subject 16 tracking 16_15, the mean
+over 16's other walking and jogging clips
+(:meth:`ActivitySpace.subject_mean`; ``bpfsim.training.held_out_subject_mean``
+does the bookkeeping).
+
+Units: angles rad, translations m, ``f`` in rad (PCA is a rotation of the
+limb-angle space).  Randomness: ``numpy.random.Generator`` objects passed in;
+training takes an explicit ``random_state``.
+"""
+
+from __future__ import annotations
+
+import json
+import math
+import re
+from pathlib import Path
+from typing import Callable
+
+import numpy as np
+from hmmlearn.base import ConvergenceMonitor
+from hmmlearn.hmm import GaussianHMM
+from sklearn.decomposition import PCA
+
+from tracker.body import LIMB_INDEX, N_DOF, OMEGA_INDEX
+from tracker.dynamics import estimate_P
+
+__all__ = [
+    "ActivitySpace",
+    "ActivityHMM",
+    "ActivityModels",
+    "HMMDynamics",
+    "fit_activity_models",
+]
+
+N_OMEGA = len(OMEGA_INDEX)
+N_LIMB = len(LIMB_INDEX)
+_LOG_2PI = math.log(2.0 * math.pi)
+#: added to every transition probability before rows are renormalised
+_TRANSMAT_FLOOR = 1e-12
+#: a state with less posterior mass (frames) than this keeps its previous Gaussian
+_DEAD_STATE_MASS = 1e-6
+_NAME_RE = re.compile(r"^[A-Za-z0-9_\-]+$")
+
+
+def _as_2d(a, width: int, what: str) -> np.ndarray:
+    a = np.asarray(a, dtype=float)
+    if a.ndim == 1:
+        a = a[None]
+    if a.ndim != 2 or a.shape[1] != width:
+        raise ValueError(f"{what} must have shape (N, {width}), got {a.shape}")
+    if not np.all(np.isfinite(a)):
+        raise ValueError(f"{what} contains non-finite values")
+    return a
+
+
+def _as_vector(a, n: int, what: str) -> np.ndarray:
+    a = np.asarray(a, dtype=float)
+    if a.shape != (n,) or not np.all(np.isfinite(a)):
+        raise ValueError(f"{what} must be a finite vector of shape ({n},), got shape {a.shape}")
+    return a
+
+
+def _seed_from(random_state) -> int:
+    """An int seed for hmmlearn/sklearn from an int or a numpy Generator."""
+    if isinstance(random_state, np.random.Generator):
+        return int(random_state.integers(2**31 - 1))
+    if isinstance(random_state, (int, np.integer)) and not isinstance(random_state, bool):
+        return int(random_state)
+    raise ValueError(f"random_state must be an int or a numpy.random.Generator, got {random_state!r}")
+
+
+# --------------------------------------------------------------------------- PCA space
+
+
+class ActivitySpace:
+    """Shared PCA space of subject-centred limb angles (see module docs).
+
+    Parameters
+    ----------
+    eta : int
+        Number of principal components kept (the paper uses 4).
+
+    Attributes
+    ----------
+    centre_ : (22,) ndarray, rad
+        Circular mean of the training limb angles; :meth:`wrap` maps angles
+        to within pi of it.
+    subject_means_ : dict of str -> (22,) ndarray, rad
+        Each training subject's mean (wrapped) limb vector.
+    mean_ : (22,) ndarray, rad
+        Mean of the subject-centred training data (near zero).
+    components_ : (eta, 22) ndarray
+        Orthonormal principal axes, highest variance first.
+    explained_variance_ : (eta,) ndarray, rad^2
+    explained_variance_ratio_ : (eta,) ndarray
+    n_frames_ : int
+        Training frames used.
+    """
+
+    def __init__(self, eta: int = 4):
+        self.eta = eta
+
+    # -- fitting
+    def fit(self, configs_by_clip, subjects) -> "ActivitySpace":
+        """Fit the space to training configurations.
+
+        Parameters
+        ----------
+        configs_by_clip : list of (F_k, 31) ndarray
+            Configurations of every training clip (all activities), rad / m.
+        subjects : list of str
+            Subject of each clip, same length.  A subject's mean is taken over
+            all of that subject's frames.
+
+        Returns
+        -------
+        self
+        """
+        eta = self.eta
+        if not isinstance(eta, (int, np.integer)) or not 1 <= eta <= N_LIMB:
+            raise ValueError(f"eta must be an int in [1, {N_LIMB}], got {eta!r}")
+        configs = [_as_2d(c, N_DOF, f"configs_by_clip[{k}]") for k, c in enumerate(configs_by_clip)]
+        subjects = [str(s) for s in subjects]
+        if len(configs) == 0 or len(configs) != len(subjects):
+            raise ValueError(f"need one subject per clip and at least one clip; got {len(configs)} clips, "
+                             f"{len(subjects)} subjects")
+        limbs = [c[:, LIMB_INDEX] for c in configs]
+        allL = np.concatenate(limbs)
+        if allL.shape[0] <= eta:
+            raise ValueError(f"need more than eta={eta} training frames, got {allL.shape[0]}")
+        self.centre_ = np.arctan2(np.sin(allL).mean(0), np.cos(allL).mean(0))
+        wrapped = [self.wrap(L) for L in limbs]
+        self.subject_means_ = {}
+        for s in dict.fromkeys(subjects):
+            self.subject_means_[s] = np.concatenate([w for w, t in zip(wrapped, subjects) if t == s]).mean(0)
+        X = np.concatenate([w - self.subject_means_[s] for w, s in zip(wrapped, subjects)])
+        pca = PCA(n_components=int(eta), svd_solver="full").fit(X)
+        self.mean_ = pca.mean_.copy()
+        self.components_ = pca.components_.copy()
+        self.explained_variance_ = pca.explained_variance_.copy()
+        self.explained_variance_ratio_ = pca.explained_variance_ratio_.copy()
+        self.n_frames_ = int(X.shape[0])
+        return self
+
+    def _check_fitted(self):
+        if not hasattr(self, "components_"):
+            raise ValueError("ActivitySpace is not fitted; call fit() or load() first")
+
+    @property
+    def n_features(self) -> int:
+        """Length of a feature vector ``z = (omega', f)``: 9 + eta."""
+        return N_OMEGA + int(self.eta)
+
+    # -- maps
+    def wrap(self, limbs) -> np.ndarray:
+        """Limb angles ``(N, 22)`` rad moved by multiples of 2*pi to within pi of :attr:`centre_`."""
+        if not hasattr(self, "centre_"):
+            raise ValueError("ActivitySpace is not fitted; call fit() or load() first")
+        L = np.asarray(limbs, dtype=float)
+        return (L - self.centre_ + np.pi) % (2.0 * np.pi) - np.pi + self.centre_
+
+    def subject_mean(self, configs) -> np.ndarray:
+        """Mean limb vector (22,) rad of a subject from its clips' configurations.
+
+        Parameters
+        ----------
+        configs : list of (F_k, 31) ndarray
+            The subject's clips (for a tracked subject: its *other* clips,
+            never the tracked one).  Frames are pooled.
+        """
+        self._check_fitted()
+        if isinstance(configs, np.ndarray):
+            configs = [configs]
+        cs = [_as_2d(c, N_DOF, f"configs[{k}]") for k, c in enumerate(configs)]
+        if not cs or sum(len(c) for c in cs) == 0:
+            raise ValueError("subject_mean needs at least one frame")
+        return self.wrap(np.concatenate([c[:, LIMB_INDEX] for c in cs])).mean(0)
+
+    def transform(self, limbs, subject_mean) -> np.ndarray:
+        """Limb angles ``(N, 22)`` rad -> features ``f`` ``(N, eta)`` rad."""
+        self._check_fitted()
+        L = _as_2d(limbs, N_LIMB, "limbs")
+        s = _as_vector(subject_mean, N_LIMB, "subject_mean")
+        return (self.wrap(L) - s - self.mean_) @ self.components_.T
+
+    def inverse(self, f, subject_mean) -> np.ndarray:
+        """Features ``f`` ``(N, eta)`` -> limb angles ``(N, 22)`` rad (on the training branch)."""
+        self._check_fitted()
+        f = _as_2d(f, int(self.eta), "f")
+        s = _as_vector(subject_mean, N_LIMB, "subject_mean")
+        return f @ self.components_ + self.mean_ + s
+
+    def to_features(self, x, subject_mean) -> np.ndarray:
+        """Configurations ``(N, 31)`` -> feature vectors ``z = (omega', f)`` ``(N, 9 + eta)``."""
+        x = _as_2d(x, N_DOF, "x")
+        return np.concatenate([x[:, OMEGA_INDEX], self.transform(x[:, LIMB_INDEX], subject_mean)], axis=1)
+
+    def from_features(self, z, subject_mean) -> np.ndarray:
+        """Feature vectors ``(N, 9 + eta)`` -> configurations ``(N, 31)``."""
+        z = _as_2d(z, self.n_features, "z")
+        x = np.empty((z.shape[0], N_DOF))
+        x[:, OMEGA_INDEX] = z[:, :N_OMEGA]
+        x[:, LIMB_INDEX] = self.inverse(z[:, N_OMEGA:], subject_mean)
+        return x
+
+    # -- persistence
+    def save(self, path) -> None:
+        """Write the fitted space to ``path`` (.npz, no pickle)."""
+        self._check_fitted()
+        names = list(self.subject_means_)
+        np.savez(
+            path, eta=np.int64(self.eta), centre=self.centre_, mean=self.mean_, components=self.components_,
+            explained_variance=self.explained_variance_,
+            explained_variance_ratio=self.explained_variance_ratio_, n_frames=np.int64(self.n_frames_),
+            subject_names=np.array(names, dtype=str),
+            subject_means=np.array([self.subject_means_[n] for n in names]).reshape(len(names), N_LIMB),
+        )
+
+    @classmethod
+    def load(cls, path) -> "ActivitySpace":
+        """Read a space written by :meth:`save`."""
+        with np.load(path, allow_pickle=False) as d:
+            space = cls(eta=int(d["eta"]))
+            space.centre_ = d["centre"].copy()
+            space.mean_ = d["mean"].copy()
+            space.components_ = d["components"].copy()
+            space.explained_variance_ = d["explained_variance"].copy()
+            space.explained_variance_ratio_ = d["explained_variance_ratio"].copy()
+            space.n_frames_ = int(d["n_frames"])
+            space.subject_means_ = {str(n): m.copy() for n, m in zip(d["subject_names"], d["subject_means"])}
+        if space.components_.shape != (space.eta, N_LIMB):
+            raise ValueError(f"{path}: components has shape {space.components_.shape}, "
+                             f"expected ({space.eta}, {N_LIMB})")
+        return space
+
+
+# --------------------------------------------------------------------------- HMM
+
+
+def _floor_covars(covars: np.ndarray, floor: float) -> np.ndarray:
+    """Symmetrise ``(K, d, d)`` covariances and clip their eigenvalues at ``floor``."""
+    c = 0.5 * (covars + np.swapaxes(covars, 1, 2))
+    w, v = np.linalg.eigh(c)
+    w = np.maximum(w, floor)
+    c = (v * w[:, None, :]) @ np.swapaxes(v, 1, 2)
+    return 0.5 * (c + np.swapaxes(c, 1, 2))
+
+
+def _floor_rows(A: np.ndarray, floor: float) -> np.ndarray:
+    """Non-negative rows with ``floor`` added, each renormalised to sum 1."""
+    A = np.where(np.isfinite(A), np.maximum(A, 0.0), 0.0) + floor
+    return A / A.sum(axis=1, keepdims=True)
+
+
+class _GuardedGaussianHMM(GaussianHMM):
+    """GaussianHMM whose M-step keeps the model proper (see :class:`ActivityHMM`)."""
+
+    def _do_mstep(self, stats):
+        old_means = np.array(self.means_, copy=True)
+        old_covars = np.array(self.covars_, copy=True)
+        with np.errstate(divide="ignore", invalid="ignore"):
+            super()._do_mstep(stats)
+        post = np.asarray(stats["post"])
+        dead = (post < _DEAD_STATE_MASS) | ~np.all(np.isfinite(self.means_), axis=1)
+        covars = np.array(self._covars_, copy=True)
+        means = np.array(self.means_, copy=True)
+        means[dead], covars[dead] = old_means[dead], old_covars[dead]
+        bad = ~np.all(np.isfinite(covars), axis=(1, 2))
+        covars[bad] = old_covars[bad]
+        self.means_ = means
+        self._covars_ = _floor_covars(covars, self.min_covar)
+        self.transmat_ = _floor_rows(self.transmat_, _TRANSMAT_FLOOR)
+        self.last_occupancy_ = post.copy()
+
+
+class _RecordingMonitor(ConvergenceMonitor):
+    """hmmlearn's monitor (full ``history``) that also calls ``callback(iteration, loglik)``."""
+
+    def __init__(self, tol, n_iter, callback=None):
+        super().__init__(tol, n_iter, verbose=False)
+        self.callback = callback
+
+    def report(self, log_prob):
+        super().report(log_prob)
+        if self.callback is not None:
+            self.callback(self.iter, float(log_prob))
+
+
+class ActivityHMM:
+    """One activity's HMM over PCA features ``f`` (hmmlearn ``GaussianHMM`` wrapper).
+
+    Parameters
+    ----------
+    n_states : int
+        Number of hidden states (the paper uses 30).
+    random_state : int or numpy.random.Generator
+        Seeds the k-means initialisation (required: no hidden randomness).
+    min_covar : float
+        Floor on every covariance eigenvalue, rad^2; applied at initialisation
+        and after every M-step.
+    n_iter : int
+        Maximum Baum-Welch iterations.
+    tol : float
+        Convergence threshold on the gain in *total* training log-likelihood
+        per iteration (hmmlearn's semantics).
+
+    Attributes
+    ----------
+    startprob_ : (n_states,) ndarray
+        Flat, ``1 / n_states`` (kept flat during training).
+    transmat_ : (n_states, n_states) ndarray
+        Row-stochastic transition matrix, no zero rows.
+    means_ : (n_states, eta) ndarray, rad
+    covars_ : (n_states, eta, eta) ndarray, rad^2
+        Full, symmetric positive definite.
+    loglik_curve_ : (n_iter_,) ndarray
+        Training log-likelihood at each Baum-Welch iteration (E-step before
+        the M-step of that iteration; hmmlearn's ``monitor_.history``).
+    n_iter_ : int
+        Iterations run.
+    converged_ : bool
+        True when training stopped because the gain fell below ``tol``, False
+        when it hit ``n_iter``.
+    occupancy_ : (n_states,) ndarray
+        Expected number of training frames in each state at the last E-step.
+    n_frames_, n_sequences_ : int
+        Training data size.
+    """
+
+    def __init__(self, n_states: int = 30, *, random_state, min_covar: float = 1e-4,
+                 n_iter: int = 2000, tol: float = 1e-2):
+        self.n_states = n_states
+        self.random_state = random_state
+        self.min_covar = min_covar
+        self.n_iter = n_iter
+        self.tol = tol
+
+    def _check_hyper(self):
+        if not isinstance(self.n_states, (int, np.integer)) or self.n_states < 1:
+            raise ValueError(f"n_states must be a positive int, got {self.n_states!r}")
+        if not (np.isfinite(self.min_covar) and self.min_covar > 0):
+            raise ValueError(f"min_covar must be positive, got {self.min_covar!r}")
+        if not isinstance(self.n_iter, (int, np.integer)) or self.n_iter < 1:
+            raise ValueError(f"n_iter must be a positive int, got {self.n_iter!r}")
+        if not (np.isfinite(self.tol) and self.tol >= 0):
+            raise ValueError(f"tol must be >= 0, got {self.tol!r}")
+
+    @staticmethod
+    def _check_X(X, lengths, n_features=None):
+        X = np.asarray(X, dtype=float)
+        if X.ndim != 2 or X.shape[0] == 0 or (n_features is not None and X.shape[1] != n_features):
+            want = f"(n_samples, {n_features})" if n_features is not None else "(n_samples, n_features)"
+            raise ValueError(f"X must have shape {want}, got {X.shape}")
+        if not np.all(np.isfinite(X)):
+            raise ValueError("X contains non-finite values")
+        if lengths is None:
+            lengths = np.array([X.shape[0]])
+        lengths = np.asarray(lengths, dtype=int)
+        if lengths.ndim != 1 or np.any(lengths < 1) or lengths.sum() != X.shape[0]:
+            raise ValueError(f"lengths must be positive and sum to n_samples={X.shape[0]}; "
+                             f"got {len(lengths)} lengths summing to {int(lengths.sum())}")
+        return X, lengths
+
+    def fit(self, X, lengths=None, *, callback: Callable[[int, float], None] | None = None) -> "ActivityHMM":
+        """Baum-Welch from k-means initial means until the gain is below ``tol``.
+
+        Parameters
+        ----------
+        X : (n_samples, eta) ndarray
+            Features of all training clips, concatenated.
+        lengths : (n_sequences,) ndarray of int, optional
+            Frames of each clip (each clip is its own sequence); default one
+            sequence.
+        callback : callable, optional
+            ``callback(iteration, loglik)`` after every iteration (progress).
+
+        Returns
+        -------
+        self
+        """
+        self._check_hyper()
+        X, lengths = self._check_X(X, lengths)
+        K = int(self.n_states)
+        if X.shape[0] < K:
+            raise ValueError(f"need at least n_states={K} frames to fit, got {X.shape[0]}")
+        hmm = _GuardedGaussianHMM(
+            n_components=K, covariance_type="full", min_covar=float(self.min_covar),
+            covars_prior=0.0, covars_weight=1, random_state=_seed_from(self.random_state),
+            n_iter=int(self.n_iter), tol=float(self.tol), params="tmc", init_params="mc",
+            implementation="log",
+        )
+        hmm.startprob_ = np.full(K, 1.0 / K)
+        hmm.transmat_ = np.full((K, K), 1.0 / K)
+        hmm.monitor_ = _RecordingMonitor(float(self.tol), int(self.n_iter), callback)
+        hmm.fit(X, lengths)
+        curve = np.array(hmm.monitor_.history, dtype=float)
+        self._set_params(hmm.startprob_, hmm.transmat_, hmm.means_, hmm.covars_)
+        self.loglik_curve_ = curve
+        self.n_iter_ = int(len(curve))
+        self.converged_ = bool(len(curve) >= 2 and curve[-1] - curve[-2] < self.tol)
+        self.occupancy_ = np.asarray(getattr(hmm, "last_occupancy_", np.full(K, np.nan)), dtype=float)
+        self.n_frames_ = int(X.shape[0])
+        self.n_sequences_ = int(len(lengths))
+        return self
+
+    def _set_params(self, startprob, transmat, means, covars, guard: bool = True):
+        """Install parameters; ``guard`` floors ``transmat`` rows and covariance eigenvalues first.
+
+        Without ``guard`` (loading saved, already guarded parameters) they are
+        only validated, so a save/load round trip is exact.
+        """
+        K = int(self.n_states)
+        startprob = np.asarray(startprob, float)
+        transmat = np.asarray(transmat, float)
+        means = np.asarray(means, float)
+        covars = np.asarray(covars, float)
+        d = means.shape[1] if means.ndim == 2 else -1
+        if (startprob.shape != (K,) or transmat.shape != (K, K) or means.shape != (K, d)
+                or covars.shape != (K, d, d)):
+            raise ValueError(f"HMM parameters do not fit n_states={K}: startprob {startprob.shape}, "
+                             f"transmat {transmat.shape}, means {means.shape}, covars {covars.shape}")
+        if guard:
+            transmat = _floor_rows(transmat, _TRANSMAT_FLOOR)
+            covars = _floor_covars(covars, float(self.min_covar))
+        if not np.isclose(startprob.sum(), 1.0):
+            raise ValueError(f"startprob must sum to 1, got {startprob.sum():.6f}")
+        rows = transmat.sum(1)
+        if not (np.all(transmat >= 0) and np.allclose(rows, 1.0)):
+            raise ValueError(f"transmat rows must be non-negative and sum to 1; row sums {rows}")
+        eig = np.linalg.eigvalsh(0.5 * (covars + np.swapaxes(covars, 1, 2)))
+        if not (np.all(np.isfinite(means)) and np.all(eig > 0)):
+            raise ValueError(f"means must be finite and covars positive definite; smallest eigenvalue "
+                             f"per state {eig.min(axis=1)}")
+        self.startprob_, self.transmat_, self.means_, self.covars_ = startprob, transmat, means, covars
+        hmm = _GuardedGaussianHMM(n_components=K, covariance_type="full", min_covar=float(self.min_covar),
+                                  implementation="log", init_params="", params="")
+        hmm.startprob_, hmm.transmat_, hmm.means_, hmm.covars_ = startprob, transmat, means, covars
+        hmm.n_features = d
+        self.hmm_ = hmm
+
+    def _check_fitted(self):
+        if not hasattr(self, "hmm_"):
+            raise ValueError("ActivityHMM is not fitted; call fit() or load() first")
+
+    @property
+    def n_features(self) -> int:
+        """Feature dimension ``eta``."""
+        self._check_fitted()
+        return int(self.means_.shape[1])
+
+    def score(self, X, lengths=None) -> float:
+        """Total log-likelihood of ``X`` (n_samples, eta) under the model (forward algorithm).
+
+        Divide by ``n_samples`` for a per-frame figure.
+        """
+        self._check_fitted()
+        X, lengths = self._check_X(X, lengths, self.n_features)
+        return float(self.hmm_.score(X, lengths))
+
+    def save(self, path) -> None:
+        """Write parameters, hyperparameters and training record to ``path`` (.npz, no pickle)."""
+        self._check_fitted()
+        extra = {}
+        for key in ("loglik_curve_", "occupancy_"):
+            if hasattr(self, key):
+                extra[key.rstrip("_")] = getattr(self, key)
+        for key in ("n_iter_", "n_frames_", "n_sequences_"):
+            if hasattr(self, key):
+                extra[key.rstrip("_")] = np.int64(getattr(self, key))
+        if hasattr(self, "converged_"):
+            extra["converged"] = np.bool_(self.converged_)
+        np.savez(path, startprob=self.startprob_, transmat=self.transmat_, means=self.means_,
+                 covars=self.covars_, n_states=np.int64(self.n_states), min_covar=np.float64(self.min_covar),
+                 max_iter=np.int64(self.n_iter), tol=np.float64(self.tol), **extra)
+
+    @classmethod
+    def load(cls, path) -> "ActivityHMM":
+        """Read a model written by :meth:`save` (``random_state`` is not stored: it is set to 0)."""
+        with np.load(path, allow_pickle=False) as d:
+            m = cls(n_states=int(d["n_states"]), random_state=0, min_covar=float(d["min_covar"]),
+                    n_iter=int(d["max_iter"]), tol=float(d["tol"]))
+            m._set_params(d["startprob"], d["transmat"], d["means"], d["covars"], guard=False)
+            if "loglik_curve" in d:
+                m.loglik_curve_ = d["loglik_curve"].copy()
+            if "occupancy" in d:
+                m.occupancy_ = d["occupancy"].copy()
+            for key in ("n_iter", "n_frames", "n_sequences"):
+                if key in d:
+                    setattr(m, key + "_", int(d[key]))
+            if "converged" in d:
+                m.converged_ = bool(d["converged"])
+        return m
+
+
+# --------------------------------------------------------------------------- model set
+
+
+class ActivityModels:
+    """The named activity HMMs, their shared space and the dispersion covariances.
+
+    Parameters
+    ----------
+    space : ActivitySpace
+        Fitted shared space.
+    hmms : dict of str -> ActivityHMM
+        Fitted models, in the order that defines model labels.
+    P_omega : (9, 9) ndarray
+        Per-frame dispersion covariance of omega' (m^2, rad^2).
+    P_full : (31, 31) ndarray
+        Per-frame dispersion covariance of the whole configuration (plain APF).
+    fps : float
+        Frame rate the models were trained at, Hz.
+    clips : dict of str -> list of str, optional
+        Training clip names per activity (for the record).
+    meta : dict, optional
+        JSON-ready extras for the manifest (seed, command line, ...).
+    """
+
+    def __init__(self, space: ActivitySpace, hmms: dict, P_omega, P_full, fps: float, clips: dict | None = None,
+                 meta: dict | None = None):
+        if not hmms:
+            raise ValueError("ActivityModels needs at least one activity model")
+        bad = [n for n in hmms if not _NAME_RE.match(str(n))]
+        if bad:
+            raise ValueError(f"activity names must match {_NAME_RE.pattern}; got {bad}")
+        space._check_fitted()
+        for n, h in hmms.items():
+            h._check_fitted()
+            if h.n_features != space.eta:
+                raise ValueError(f"model {n!r} has {h.n_features} features but the space has eta={space.eta}")
+        self.space = space
+        self.hmms = dict(hmms)
+        self.P_omega = np.asarray(P_omega, float)
+        self.P_full = np.asarray(P_full, float)
+        if self.P_omega.shape != (N_OMEGA, N_OMEGA) or self.P_full.shape != (N_DOF, N_DOF):
+            raise ValueError(f"P_omega must be ({N_OMEGA}, {N_OMEGA}) and P_full ({N_DOF}, {N_DOF}); "
+                             f"got {self.P_omega.shape} and {self.P_full.shape}")
+        self.fps = float(fps)
+        self.clips = {k: list(v) for k, v in (clips or {}).items()}
+        self.meta = dict(meta or {})
+
+    @property
+    def names(self) -> tuple[str, ...]:
+        """Activity names; a particle label is an index into this tuple."""
+        return tuple(self.hmms)
+
+    def score_per_frame(self, f, lengths=None) -> dict[str, float]:
+        """Mean per-frame log-likelihood of features ``f`` (N, eta) under every model."""
+        f = np.asarray(f, float)
+        return {n: h.score(f, lengths) / len(f) for n, h in self.hmms.items()}
+
+    def manifest(self) -> dict:
+        """JSON-ready summary (what :meth:`save` writes as ``manifest.json``)."""
+        models = {}
+        for n, h in self.hmms.items():
+            curve = getattr(h, "loglik_curve_", np.array([]))
+            models[n] = {
+                "file": f"hmm_{n}.npz",
+                "n_iter": int(getattr(h, "n_iter_", 0)),
+                "converged": bool(getattr(h, "converged_", False)),
+                "n_frames": int(getattr(h, "n_frames_", 0)),
+                "final_loglik": float(curve[-1]) if len(curve) else None,
+                "final_loglik_per_frame": (float(curve[-1]) / h.n_frames_
+                                           if len(curve) and getattr(h, "n_frames_", 0) else None),
+                "loglik_curve": [float(v) for v in curve],
+            }
+        return {
+            "format": "bpf-activity-models",
+            "version": 1,
+            "activities": list(self.names),
+            "clips": self.clips,
+            "eta": int(self.space.eta),
+            "n_states": {n: int(h.n_states) for n, h in self.hmms.items()},
+            "fps": self.fps,
+            "subjects": list(self.space.subject_means_),
+            "explained_variance_ratio": [float(v) for v in self.space.explained_variance_ratio_],
+            "space": "space.npz",
+            "noise": "noise.npz",
+            "models": models,
+            "meta": self.meta,
+        }
+
+    def save(self, directory) -> Path:
+        """Write ``space.npz``, ``noise.npz``, ``hmm_<name>.npz`` and ``manifest.json`` into ``directory``."""
+        d = Path(directory)
+        d.mkdir(parents=True, exist_ok=True)
+        self.space.save(d / "space.npz")
+        np.savez(d / "noise.npz", P_omega=self.P_omega, P_full=self.P_full)
+        for n, h in self.hmms.items():
+            h.save(d / f"hmm_{n}.npz")
+        (d / "manifest.json").write_text(json.dumps(self.manifest(), indent=1) + "\n")
+        return d
+
+    @classmethod
+    def load(cls, directory) -> "ActivityModels":
+        """Read a directory written by :meth:`save`."""
+        d = Path(directory)
+        path = d / "manifest.json"
+        if not path.is_file():
+            raise FileNotFoundError(f"{path}: no manifest (is {d} an activity-model directory?)")
+        man = json.loads(path.read_text())
+        if man.get("format") != "bpf-activity-models":
+            raise ValueError(f"{path}: format is {man.get('format')!r}, expected 'bpf-activity-models'")
+        space = ActivitySpace.load(d / man["space"])
+        with np.load(d / man["noise"], allow_pickle=False) as z:
+            P_omega, P_full = z["P_omega"].copy(), z["P_full"].copy()
+        hmms = {n: ActivityHMM.load(d / man["models"][n]["file"]) for n in man["activities"]}
+        return cls(space, hmms, P_omega, P_full, fps=man["fps"], clips=man.get("clips", {}),
+                   meta=man.get("meta", {}))
+
+
+def fit_activity_models(configs_by_activity: dict, subjects_by_activity: dict, *, random_state, eta: int = 4,
+                        n_states: int = 30, min_covar: float = 1e-4, n_iter: int = 2000, tol: float = 1e-2,
+                        fps: float = 60.0, clip_names: dict | None = None,
+                        callback: Callable[[str, int, float], None] | None = None) -> ActivityModels:
+    """Train the shared space, one HMM per activity and both dispersion covariances.
+
+    Parameters
+    ----------
+    configs_by_activity : dict of str -> list of (F_k, 31) ndarray
+        Training configurations per activity, one array per clip, sampled at
+        ``fps``; angles unwrapped over time.
+    subjects_by_activity : dict of str -> list of str
+        Subject of each clip, same structure.
+    random_state : int or numpy.random.Generator
+        Seeds every model's k-means initialisation (one child seed per
+        activity, in order).
+    eta, n_states, min_covar, n_iter, tol
+        See :class:`ActivitySpace` and :class:`ActivityHMM`.
+    fps : float
+        Frame rate of the configurations, Hz (recorded; P is per frame at it).
+    clip_names : dict of str -> list of str, optional
+        Clip names for the manifest.
+    callback : callable, optional
+        ``callback(activity, iteration, loglik)`` after every Baum-Welch iteration.
+
+    Returns
+    -------
+    ActivityModels
+    """
+    if not configs_by_activity:
+        raise ValueError("configs_by_activity is empty")
+    if set(configs_by_activity) != set(subjects_by_activity):
+        raise ValueError(f"activities differ: configs {sorted(configs_by_activity)}, "
+                         f"subjects {sorted(subjects_by_activity)}")
+    all_configs, all_subjects = [], []
+    for a, cs in configs_by_activity.items():
+        ss = subjects_by_activity[a]
+        if len(cs) == 0 or len(cs) != len(ss):
+            raise ValueError(f"activity {a!r}: {len(cs)} clips and {len(ss)} subjects")
+        all_configs += list(cs)
+        all_subjects += list(ss)
+    space = ActivitySpace(eta=eta).fit(all_configs, all_subjects)
+    seeds = np.random.SeedSequence(_seed_from(random_state)).generate_state(len(configs_by_activity))
+    hmms = {}
+    for (a, cs), seed in zip(configs_by_activity.items(), seeds):
+        ss = subjects_by_activity[a]
+        F = [space.transform(np.asarray(c, float)[:, LIMB_INDEX], space.subject_means_[str(s)])
+             for c, s in zip(cs, ss)]
+        cb = None if callback is None else (lambda i, ll, _a=a: callback(_a, i, ll))
+        hmms[a] = ActivityHMM(n_states, random_state=int(seed), min_covar=min_covar, n_iter=n_iter,
+                              tol=tol).fit(np.concatenate(F), [len(f) for f in F], callback=cb)
+    P_omega = estimate_P([np.asarray(c, float)[:, OMEGA_INDEX] for c in all_configs])
+    P_full = estimate_P([np.asarray(c, float) for c in all_configs])
+    meta = {"random_state": int(random_state)} if not isinstance(random_state, np.random.Generator) else {}
+    meta.update({"min_covar": float(min_covar), "max_iter": int(n_iter), "tol": float(tol)})
+    return ActivityModels(space, hmms, P_omega, P_full, fps=fps, clips=clip_names, meta=meta)
+
+
+# --------------------------------------------------------------------------- dispersion
+
+
+class _GaussianBank:
+    """K Gaussians with precomputed Cholesky factors, inverses and log-determinants.
+
+    ``scaled(s)`` gives the same bank with every covariance times ``s``
+    (cached per scale).
+    """
+
+    def __init__(self, means, covars):
+        self.means = np.asarray(means, float)                    # (K, d)
+        self.chol = np.linalg.cholesky(covars)                   # (K, d, d) lower
+        eye = np.broadcast_to(np.eye(self.means.shape[1]), self.chol.shape)
+        self.chol_inv = np.linalg.solve(self.chol, eye)           # (K, d, d)
+        self.logdet = 2.0 * np.log(np.diagonal(self.chol, axis1=1, axis2=2)).sum(1)  # (K,)
+        self._cache = {}
+
+    @property
+    def d(self) -> int:
+        return self.means.shape[1]
+
+    def scaled(self, s: float):
+        """(chol, chol_inv, logdet) of the covariances times ``s``."""
+        s = float(s)
+        if s not in self._cache:
+            r = math.sqrt(s)
+            self._cache[s] = (self.chol * r, self.chol_inv / r, self.logdet + self.d * math.log(s))
+        return self._cache[s]
+
+    def logpdf(self, f: np.ndarray) -> np.ndarray:
+        """log N(f_n; mu_k, Sigma_k) for f (n, d) -> (n, K)."""
+        diff = f[:, None, :] - self.means[None]                  # (n, K, d)
+        y = np.einsum("kij,nkj->nki", self.chol_inv, diff)
+        maha = np.einsum("nki,nki->nk", y, y)
+        return -0.5 * (self.d * _LOG_2PI + self.logdet[None] + maha)
+
+
+class HMMDynamics:
+    """Behaviour-based dispersion by HMM synthesis (the :class:`tracker.dynamics.Dynamics` protocol).
+
+    See the module docstring for the algorithm.
+
+    Parameters
+    ----------
+    models : ActivityModels
+        Trained models; particle labels index ``models.names``.
+    subject_mean : (22,) ndarray, rad
+        The *tracked* subject's mean limb vector, from its other clips
+        (never the tracked clip); see "Subject means" in the module docs.
+    """
+
+    def __init__(self, models: ActivityModels, subject_mean):
+        self.models = models
+        self.space = models.space
+        self.model_names = models.names
+        self.subject_mean = _as_vector(subject_mean, N_LIMB, "subject_mean")
+        self.P = models.P_omega
+        self._P_chol = np.linalg.cholesky(0.5 * (self.P + self.P.T))
+        self._log_pi, self._log_A, self._cum_A, self._banks = [], [], [], []
+        for h in models.hmms.values():
+            with np.errstate(divide="ignore"):
+                self._log_pi.append(np.log(h.startprob_))
+                self._log_A.append(np.log(h.transmat_))
+            cum = np.cumsum(h.transmat_, axis=1)
+            cum[:, -1] = 1.0
+            self._cum_A.append(cum)
+            self._banks.append(_GaussianBank(h.means_, h.covars_))
+        self._history = None
+
+    @classmethod
+    def from_models(cls, models: ActivityModels, subject_mean) -> "HMMDynamics":
+        """Same as ``HMMDynamics(models, subject_mean)``."""
+        return cls(models, subject_mean)
+
+    @property
+    def eta(self) -> int:
+        return int(self.space.eta)
+
+    # -- protocol: bookkeeping
+    def reset(self, x0) -> None:
+        """Forget the estimate history; ``x0`` (31,) stands in for E[x_{t-1}] and E[x_{t-2}]."""
+        x0 = _as_vector(x0, N_DOF, "x0")
+        self._history = [x0.copy(), x0.copy()]
+
+    def end_frame(self, estimate) -> None:
+        """Record the filter's estimate E[x_t] (31,) of the frame just finished."""
+        e = _as_vector(estimate, N_DOF, "estimate")
+        if self._history is None:
+            self._history = [e.copy(), e.copy()]
+        else:
+            self._history = [self._history[-1], e.copy()]
+
+    def initial(self, x0, n: int, rng: np.random.Generator):
+        """All ``n`` particles at ``x0`` (31,) with uniformly random model labels; also resets.
+
+        Returns
+        -------
+        x : (n, 31) ndarray
+        labels : (n,) ndarray of int
+        """
+        if not isinstance(n, (int, np.integer)) or n < 1:
+            raise ValueError(f"n must be a positive int, got {n!r}")
+        self.reset(x0)
+        x = np.repeat(self._history[-1][None], int(n), axis=0)
+        return x, rng.integers(len(self.model_names), size=int(n))
+
+    # -- protocol: dispersion
+    def disperse(self, x, labels, r: int, R: int, alpha: float, rng: np.random.Generator):
+        """Move particles for layer ``r`` of ``R``.
+
+        Parameters
+        ----------
+        x : (n, 31) ndarray
+            Current particles.
+        labels : (n,) ndarray of int
+            Model index of each particle (ignored when ``r == R``).
+        r, R : int
+            Layer (counting down, ``R`` first) and number of layers.
+        alpha : float
+            Survival rate in (0, 1]; covariances scale by ``alpha**(R - r)``.
+        rng : numpy.random.Generator
+
+        Returns
+        -------
+        x : (n, 31) ndarray
+        labels : (n,) ndarray of int
+        """
+        x = _as_2d(x, N_DOF, "x")
+        n = x.shape[0]
+        M = len(self.model_names)
+        labels = np.asarray(labels)
+        if labels.shape != (n,) or (n and (labels.min() < 0 or labels.max() >= M)):
+            raise ValueError(f"labels must have shape ({n},) with values in [0, {M}); got shape "
+                             f"{labels.shape}, range [{labels.min() if labels.size else None}, "
+                             f"{labels.max() if labels.size else None}]")
+        if not (isinstance(R, (int, np.integer)) and isinstance(r, (int, np.integer)) and 1 <= r <= R):
+            raise ValueError(f"need integers 1 <= r <= R, got r={r!r}, R={R!r}")
+        if not (np.isfinite(alpha) and 0.0 < alpha <= 1.0):
+            raise ValueError(f"alpha must be in (0, 1], got {alpha!r}")
+        if self._history is None:
+            raise ValueError("HMMDynamics: call reset(x0) or initial(x0, ...) before disperse()")
+        z = self.space.to_features(x, self.subject_mean)
+        omega, f = z[:, :N_OMEGA], z[:, N_OMEGA:]
+        if r == R:
+            f_new, labels_new = self._predict(f, rng)
+            scale = 1.0
+        else:
+            scale = float(alpha) ** (R - r)
+            f_new, labels_new = self._anneal(f, scale, rng)
+        omega_new = omega + math.sqrt(scale) * rng.standard_normal((n, N_OMEGA)) @ self._P_chol.T
+        return self.space.from_features(np.concatenate([omega_new, f_new], axis=1), self.subject_mean), labels_new
+
+    def _predict(self, f: np.ndarray, rng: np.random.Generator):
+        """Layer R: random model, two-step Viterbi state, one transition, one emission."""
+        n, M, d = f.shape[0], len(self.model_names), self.eta
+        labels = rng.integers(M, size=n)
+        u = rng.random(n)
+        eps = rng.standard_normal((n, d))
+        f_prev2 = self.space.to_features(self._history[-2][None], self.subject_mean)[:, N_OMEGA:]
+        f_new = np.empty((n, d))
+        for m in range(M):
+            idx = np.nonzero(labels == m)[0]
+            if idx.size == 0:
+                continue
+            bank = self._banks[m]
+            delta1 = self._log_pi[m] + bank.logpdf(f_prev2)[0]                      # (K,)
+            v = np.max(delta1[:, None] + self._log_A[m], axis=0)                     # (K,)
+            state = np.argmax(v[None] + bank.logpdf(f[idx]), axis=1)                 # (n_m,)
+            nxt = np.minimum((self._cum_A[m][state] < u[idx, None]).sum(axis=1), len(v) - 1)
+            f_new[idx] = bank.means[nxt] + np.einsum("nij,nj->ni", bank.chol[nxt], eps[idx])
+        return f_new, labels
+
+    def _anneal(self, f: np.ndarray, scale: float, rng: np.random.Generator):
+        """Layer r < R: most likely state per model, reallocation, emission around f."""
+        n, M, d = f.shape[0], len(self.model_names), self.eta
+        u = rng.random(n)
+        eps = rng.standard_normal((n, d))
+        best_state = np.empty((n, M), dtype=int)
+        best_logp = np.empty((n, M))
+        for m, bank in enumerate(self._banks):
+            lp = bank.logpdf(f)
+            best_state[:, m] = np.argmax(lp, axis=1)
+            best_logp[:, m] = lp[np.arange(n), best_state[:, m]]
+        logw = best_logp - best_logp.max(axis=1, keepdims=True)
+        w = np.exp(logw)
+        cum = np.cumsum(w / w.sum(axis=1, keepdims=True), axis=1)
+        labels = np.minimum((cum < u[:, None]).sum(axis=1), M - 1)
+        f_new = np.empty((n, d))
+        for m, bank in enumerate(self._banks):
+            idx = np.nonzero(labels == m)[0]
+            if idx.size == 0:
+                continue
+            chol = bank.scaled(scale)[0]
+            f_new[idx] = f[idx] + np.einsum("nij,nj->ni", chol[best_state[idx, m]], eps[idx])
+        return f_new, labels
