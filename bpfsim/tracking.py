@@ -49,6 +49,7 @@ class RunConfig:
     seed: int = 0
     models: str | None = None          # directory of trained activity models
     smooth_s: float = 0.2              # activity-share smoothing window, s
+    terms: tuple = ("edge", "silhouette")  # weighting-function error terms
 
     def __post_init__(self):
         if self.method not in METHODS:
@@ -222,7 +223,7 @@ def track_sequence(sequence, config: RunConfig, P: np.ndarray | None = None,
                        share=np.bincount(pf.labels, minlength=M) / config.particles)
         else:
             ev = Evidence(sequence.cameras, sequence.silhouettes[t], sequence.edges[t])
-            res = pf.step(partial(log_weights, model, evidence=ev))
+            res = pf.step(partial(log_weights, model, evidence=ev, terms=tuple(config.terms)))
             est = res.estimate
             rec = dict(ess=res.ess, beta=res.beta, max_loglik=res.max_loglik,
                        seconds=res.seconds, share=res.share)

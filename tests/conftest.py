@@ -26,3 +26,27 @@ def walk16():
     clip = load_clip(CMU / "16_15.amc")
     clip = clip.slice(first_clean_frame(clip), clip.n_frames).resample(60.0)
     return clip, fit_body_model(clip), clip_configurations(clip)
+
+
+@pytest.fixture(scope="session")
+def regress_seq(tmp_path_factory):
+    """scenes/regress-s16.toml rendered once per test session (40 frames, 328 x 245, 4 cameras)."""
+    from bpfsim.generate import generate
+    from bpfsim.render.pyrender_backend import osmesa_library_available
+    from bpfsim.scene import load_scene
+    from bpfsim.seqio import read_sequence
+
+    ok, why = osmesa_library_available()
+    if not ok:
+        pytest.skip(why)
+    path = tmp_path_factory.mktemp("seq") / "regress-s16.mcap"
+    generate(load_scene(SCENES / "regress-s16.toml"), path)
+    return read_sequence(path)
+
+
+@pytest.fixture(scope="session")
+def small_models(tmp_path_factory):
+    """Activity models trained quickly on a few clips (those of the regression check)."""
+    from bpfsim.regression import train_check_models
+
+    return train_check_models(tmp_path_factory.mktemp("models"))

@@ -59,15 +59,21 @@ particle filtering".  Three layers, each usable on its own:
     (the last two are kept; before two frames exist, ``x0`` stands in).
 
     *Annealing layers* (``r < R``, after resampling).  In every model the
-    most likely active state of the particle's current ``f`` is
-    ``i*_m = argmax_i log N(f; mu_i, Sigma_i)`` -- a flat prior over states,
-    like the HMMs' own flat start distribution: after resampling the particle
-    carries no history that would favour a state.  The particle moves to model
-    ``m`` with probability proportional to ``N(f; mu_{i*_m}, Sigma_{i*_m})``
-    (the unscaled training densities, normalised across models in log space);
-    the chosen state does not transition and emits
-    ``f' ~ N(f, alpha^(R-r) Sigma_{i*})`` (its mean replaced by the current
-    ``f``), while ``omega' ~ N(omega', alpha^(R-r) P_omega)``.
+    most likely active state is found for the two-step sequence
+    ``{E[f_{t-1}], f}`` of the previous frame's estimate and the particle's
+    current ``f``, with the same two-step Viterbi step as above::
+
+        i*_m = argmax_j [ max_i (log pi_i + log N(E[f_{t-1}]; i) + log A_ij) + log N(f; j) ]
+
+    and the particle moves to model ``m`` with probability proportional to
+    that path's probability (normalised across models in log space).  Using
+    the frame's history here, not ``N(f; mu_j, Sigma_j)`` alone, is what makes
+    the "wrong" model lose its particles within a few layers, as the paper
+    observes: a walking pose after a walking frame is a poor jogging
+    sequence even where a jogging state's Gaussian happens to cover it.  The
+    chosen state does not transition and emits ``f' ~ N(f, alpha^(R-r) Sigma_{i*})``
+    (its mean replaced by the current ``f``), while
+    ``omega' ~ N(omega', alpha^(R-r) P_omega)``.
 
 Subject means
 -------------
@@ -917,14 +923,17 @@ class HMMDynamics:
         return f_new, labels
 
     def _anneal(self, f: np.ndarray, scale: float, rng: np.random.Generator):
-        """Layer r < R: most likely state per model, reallocation, emission around f."""
+        """Layer r < R: most likely state per model after {E[f_{t-1}], f}, reallocation, emission around f."""
         n, M, d = f.shape[0], len(self.model_names), self.eta
         u = rng.random(n)
         eps = rng.standard_normal((n, d))
         best_state = np.empty((n, M), dtype=int)
         best_logp = np.empty((n, M))
+        f_prev = self.space.to_features(self._history[-1][None], self.subject_mean)[:, N_OMEGA:]
         for m, bank in enumerate(self._banks):
-            lp = bank.logpdf(f)
+            delta1 = self._log_pi[m] + bank.logpdf(f_prev)[0]                       # (K,)
+            v = np.max(delta1[:, None] + self._log_A[m], axis=0)                      # (K,)
+            lp = v[None] + bank.logpdf(f)
             best_state[:, m] = np.argmax(lp, axis=1)
             best_logp[:, m] = lp[np.arange(n), best_state[:, m]]
         logw = best_logp - best_logp.max(axis=1, keepdims=True)

@@ -212,15 +212,25 @@ def errors(model: B.BodyModel, x: np.ndarray, evidence: Evidence,
     return out_edge, out_sil
 
 
+TERMS = ("edge", "silhouette")
+
+
 def log_weights(model: B.BodyModel, x: np.ndarray, evidence: Evidence,
-                pattern: SamplePattern | None = None) -> np.ndarray:
-    """Log-weights ``(N,)`` of configurations ``x`` (N, 31); ``-inf`` for impossible poses."""
+                pattern: SamplePattern | None = None, terms: tuple = TERMS) -> np.ndarray:
+    """Log-weights ``(N,)`` of configurations ``x`` (N, 31); ``-inf`` for impossible poses.
+
+    ``terms`` picks which error measures are summed (both by default); leaving
+    one out is for ablations and for showing that regression checks bite.
+    """
+    unknown = set(terms) - set(TERMS)
+    if unknown or not terms:
+        raise ValueError(f"unknown weighting terms {sorted(unknown)}; choose from {list(TERMS)}")
     x = np.asarray(x, dtype=float)
     if x.ndim == 1:
         x = x[None]
     pose = B.forward(model, x)
     edge, sil = errors(model, x, evidence, pattern, pose)
-    ll = -(edge + sil).sum(axis=1)
+    ll = -((edge if "edge" in terms else 0.0) + (sil if "silhouette" in terms else 0.0)).sum(axis=1)
     bad = B.intersecting(model, pose=pose) | ~B.within_limits(x)
     return np.where(bad, -np.inf, ll)
 

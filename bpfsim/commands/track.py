@@ -25,8 +25,12 @@ def add_parser(sub) -> None:
 
 def run_tracking(sequence_path: Path, output: Path, method: str = "apf", models: Path | None = None,
                  particles: int = 40, layers: int = 5, survival: float = 0.5, seed: int | None = None,
-                 frames: int | None = None, quiet: bool = True, sequence=None) -> dict:
-    """Load -> track -> write; returns the run summary.  ``sequence`` reuses a loaded one."""
+                 frames: int | None = None, quiet: bool = True, sequence=None, config=None) -> dict:
+    """Load -> track -> write; returns the run summary.
+
+    ``sequence`` reuses a loaded sequence; ``config`` (a RunConfig) replaces
+    the individual settings.
+    """
     import numpy as np
     from tqdm import tqdm
 
@@ -34,10 +38,12 @@ def run_tracking(sequence_path: Path, output: Path, method: str = "apf", models:
     from bpfsim.seqio import read_sequence
     from bpfsim.tracking import RunConfig, track_sequence
 
-    if seed is None:
-        seed = int(np.random.SeedSequence().entropy % (2**31))
-    config = RunConfig(method=method, particles=particles, layers=layers, survival=survival,
-                       seed=seed, models=str(models) if models else None)
+    if config is None:
+        if seed is None:
+            seed = int(np.random.SeedSequence().entropy % (2**31))
+        config = RunConfig(method=method, particles=particles, layers=layers, survival=survival,
+                           seed=seed, models=str(models) if models else None)
+    method, particles, layers, models = config.method, config.particles, config.layers, config.models
     seq = sequence if sequence is not None else read_sequence(sequence_path)
     n = seq.gt_config.shape[0] if frames is None else min(frames, seq.gt_config.shape[0])
     names = ("apf",) if method == "apf" else tuple(_model_names(models))

@@ -1,0 +1,772 @@
+"""Experiments: one TOML file -> sequence, models, every (run, seed) tracked, a results table and figures.
+
+An *experiment* names a sequence to track (a scene to render, or an existing
+sequence file), the activity models, the tracking runs to compare and the
+seeds to repeat them with.  :func:`load_experiment` parses the file into an
+:class:`Experiment`; :func:`run_experiment` does the work in named steps:
+
+1. **sequence** -- render the scene into ``OUTPUT/<scene stem>.mcap``
+   (:func:`bpfsim.generate.generate`), or reuse that file when it exists, is
+   newer than the scene file and holds that scene's text;
+2. **models** -- reuse ``[models] dir``, or train the models
+   (:func:`bpfsim.training.train_activity_models`) into ``OUTPUT/models`` and
+   reuse them next time when they were trained with the same settings;
+3. **floor** -- with ``pca_floor = true``, the PCA floor of the sequence
+   (:func:`pca_floor`);
+4. **track** -- every ``[[run]]`` with every seed
+   (:func:`bpfsim.commands.track.run_tracking`) into
+   ``OUTPUT/runs/<label>-seed<seed>.mcap``; a run file that is complete, has
+   the same configuration and sequence, and is newer than the sequence and the
+   models is reused;
+5. **results** -- ``OUTPUT/results.md``, ``results.csv`` and ``results.json``
+   from :func:`bpfsim.runlog.summarise` of the run files (the numbers
+   ``bpfsim inspect --json`` gives), and figures in ``OUTPUT/figures``.
+
+File format
+-----------
+::
+
+    name = "fig1-walk"          # required: non-empty, letters/digits/._- ; names the output folder
+    scene = "walk-s16.toml"     # a scene file (bpfsim/scene.py) to render, or instead:
+    # sequence = "seq.mcap"     #   an existing sequence file ('bpfsim generate'); exactly one of the two
+    output = "out/fig1-walk"    # optional: output folder (default "out/<name>"), relative to the
+                                #   current directory like a command-line -o
+    seeds = [1, 2, 3, 4, 5]     # required: tracking seeds (integers >= 0, distinct); every run is
+                                #   repeated with each
+    frames = 100                # optional: track only the first N frames
+    pca_floor = true            # optional (default false): compute the sequence's PCA floor
+
+    [models]                    # optional; needed by hmm runs and pca_floor (default: train the
+                                #   default training set with seed 0)
+    dir = "../out/models"       # reuse trained models ('bpfsim train'); or train, with:
+    seed = 0                    #   k-means seed (default 0)
+    eta = 4                     #   principal components (default 4)
+    states = 30                 #   HMM states per activity (default 30)
+    max_iter = 2000             #   Baum-Welch iteration limit (default 2000)
+    tol = 0.01                  #   Baum-Welch tolerance (default 0.01)
+    min_covar = 1e-4            #   covariance floor, rad^2 (default 1e-4)
+    [models.activities]         #   optional: clips per activity (paths or globs); default
+    walk = ["cmu/35_01.amc"]    #     bpfsim.training.default_training_set() (walk: subjects 35 and
+    jog = ["cmu/35_17.amc"]     #     07, jog: 35); test subject 16 is refused
+
+    [figures]                   # optional
+    error_every = 1             #   plot every N-th frame's error (the paper plots every 5th)
+    overlay_every = 200         #   overlay every N-th frame (the paper's Fig. 4)
+    cameras = [0, 1]            #   cameras of the overlay
+
+    [[run]]                     # one or more
+    label = "apf"               # required: distinct, letters/digits/._- ; names the run files
+    method = "apf"              # required: "apf" (31-D Gaussian dispersion) or "hmm" (activity models)
+    particles = 20              # optional: particles per layer (default 40)
+    layers = 5                  # optional: annealing layers (default 5)
+    survival = 0.5              # optional: survival rate alpha in (0, 1) (default 0.5)
+
+Paths naming inputs (``scene``, ``sequence``, ``models.dir``, the clips of
+``models.activities``) are relative to the experiment file, or absolute.
+When models exist (an hmm run, ``pca_floor``, or a ``[models]`` table), apf
+runs use their dispersion covariance ``P_full`` too, so both methods learn
+from the same clips; otherwise apf uses
+:func:`bpfsim.training.default_dispersion`.
+
+Errors
+------
+Every problem with the file raises ``ValueError`` starting with the file and
+naming the dotted key (runs count from 0): ``exp.toml: unknown key
+'run[1].partcles'``, ``exp.toml: run[0].method: must be 'apf' or 'hmm', got
+'pf'``, ``exp.toml: scene: no such file 'walk.toml'``.
+
+Results
+-------
+Per run label, over the seeds: mean and sample standard deviation
+(``ddof = 1``; empty for one seed) of each seed's mean error (mm), max error
+(mm), lost frames (error > 150 mm), activity accuracy (hmm runs) and frames/s
+(filter time only).  ``results.csv`` columns: ``label, method, particles,
+layers, survival, seeds, n_seeds, complete``, then ``Q`` and ``Q_std`` for
+``Q`` in ``mean_mm, max_mm, lost_frames, activity_accuracy, fps``; floats are
+written in full (``repr``).  ``results.json`` also holds every seed's summary.
+Figures (first seed): ``figures/error.png`` (every run), ``figures/share-<label>.png``
+(each hmm run), ``figures/overlay.png`` (every run over two cameras).
+"""
+
+from __future__ import annotations
+
+import csv
+import io
+import json
+import math
+import os
+import re
+import shutil
+import sys
+import tomllib
+from dataclasses import asdict, dataclass, field
+from pathlib import Path
+
+import numpy as np
+
+__all__ = ["RunSpec", "ModelsSpec", "FiguresSpec", "Experiment", "ExperimentResult", "load_experiment",
+           "parse_experiment", "run_experiment", "ensure_sequence", "ensure_models", "pca_floor",
+           "results_rows", "results_markdown", "results_csv", "write_text_atomic", "run_file", "json_safe",
+           "write_figures"]
+
+_NAME_RE = re.compile(r"^[A-Za-z0-9_.\-]+$")
+METHODS = ("apf", "hmm")
+
+
+# ------------------------------------------------------------------- spec
+@dataclass(frozen=True)
+class RunSpec:
+    """One ``[[run]]``: a tracker configuration, repeated for every seed."""
+
+    label: str
+    method: str
+    particles: int = 40
+    layers: int = 5
+    survival: float = 0.5
+
+
+@dataclass(frozen=True)
+class ModelsSpec:
+    """``[models]``: reuse ``dir``, or train with these settings (``activities`` None: default set)."""
+
+    dir: Path | None = None
+    seed: int = 0
+    eta: int = 4
+    states: int = 30
+    max_iter: int = 2000
+    tol: float = 1e-2
+    min_covar: float = 1e-4
+    activities: dict | None = None    # activity -> tuple of resolved path patterns
+
+    def training_settings(self) -> dict:
+        """The settings that decide whether cached models can be reused (JSON-ready)."""
+        d = {k: getattr(self, k) for k in ("seed", "eta", "states", "max_iter", "tol", "min_covar")}
+        d["activities"] = None if self.activities is None else {k: list(v) for k, v in self.activities.items()}
+        return d
+
+
+@dataclass(frozen=True)
+class FiguresSpec:
+    """``[figures]``: frame steps of the error and overlay figures, overlay cameras."""
+
+    error_every: int = 1
+    overlay_every: int = 200
+    cameras: tuple = (0, 1)
+
+
+@dataclass(frozen=True)
+class Experiment:
+    """A parsed experiment file (see the module docs); ``path`` is the file it came from."""
+
+    path: Path
+    name: str
+    output: Path
+    seeds: tuple
+    runs: tuple
+    scene: Path | None = None
+    sequence: Path | None = None
+    models: ModelsSpec | None = None
+    pca_floor: bool = False
+    frames: int | None = None
+    figures: FiguresSpec = field(default_factory=FiguresSpec)
+
+    @property
+    def needs_models(self) -> bool:
+        """True when models are used: an hmm run, ``pca_floor`` or a ``[models]`` table."""
+        return self.models is not None or self.pca_floor or any(r.method == "hmm" for r in self.runs)
+
+
+class _Table:
+    """Typed access to one TOML table; errors name the file and the dotted key."""
+
+    def __init__(self, path: Path, prefix: str, data):
+        self.path, self.prefix = path, prefix
+        if not isinstance(data, dict):
+            raise self.error("", f"must be a table, got {type(data).__name__}")
+        self.data = data
+
+    def key(self, k: str) -> str:
+        return f"{self.prefix}.{k}" if self.prefix and k else (self.prefix or k)
+
+    def error(self, k: str, what: str) -> ValueError:
+        return ValueError(f"{self.path}: {self.key(k)}: {what}")
+
+    def check_keys(self, allowed) -> None:
+        for k in self.data:
+            if k not in allowed:
+                raise ValueError(f"{self.path}: unknown key '{self.key(k)}' "
+                                 f"(known: {', '.join(sorted(allowed))})")
+
+    def get(self, k, kinds, default=None, required: bool = False):
+        if k not in self.data:
+            if required:
+                raise ValueError(f"{self.path}: missing required key '{self.key(k)}'")
+            return default
+        v = self.data[k]
+        if isinstance(v, bool) and bool not in kinds or not isinstance(v, kinds):
+            names = " or ".join(t.__name__ for t in kinds)
+            raise self.error(k, f"must be {names}, got {v!r}")
+        return v
+
+    def integer(self, k, default=None, required=False, lo=None):
+        v = self.get(k, (int,), default, required)
+        if v is not None and lo is not None and v < lo:
+            raise self.error(k, f"must be an integer >= {lo}, got {v}")
+        return v
+
+    def number(self, k, default=None, lo=None, hi=None, open_=True):
+        v = self.get(k, (int, float), default)
+        if v is None:
+            return v
+        v = float(v)
+        if not math.isfinite(v) or (lo is not None and (v <= lo if open_ else v < lo)) or \
+                (hi is not None and v >= hi):
+            rng = f"in ({lo}, {hi})" if hi is not None else f"> {lo}"
+            raise self.error(k, f"must be a number {rng}, got {v}")
+        return v
+
+    def name(self, k, required=True):
+        v = self.get(k, (str,), None, required)
+        if v is not None and not _NAME_RE.match(v):
+            raise self.error(k, f"must be non-empty letters, digits, '.', '_' or '-', got {v!r}")
+        return v
+
+    def file(self, k, base: Path):
+        v = self.get(k, (str,))
+        if v is None:
+            return None
+        p = Path(v)
+        p = p if p.is_absolute() else base / p
+        if not p.is_file():
+            raise self.error(k, f"no such file {v!r}")
+        return p
+
+
+def load_experiment(path, output: Path | None = None) -> Experiment:
+    """Read and check an experiment file; ``output`` overrides its ``output`` key.
+
+    Raises
+    ------
+    FileNotFoundError
+        No such file.
+    ValueError
+        Starting with the file: bad TOML, an unknown or missing key, a bad value
+        (the message names the dotted key).
+    """
+    path = Path(path)
+    if not path.is_file():
+        raise FileNotFoundError(f"{path}: no such experiment file")
+    return parse_experiment(path.read_text(), path, output=output)
+
+
+def parse_experiment(text: str, path, output: Path | None = None) -> Experiment:
+    """Parse experiment TOML ``text`` read from ``path`` (relative paths resolve against its folder)."""
+    path = Path(path)
+    base = path.parent
+    try:
+        raw = tomllib.loads(text)
+    except tomllib.TOMLDecodeError as exc:
+        raise ValueError(f"{path}: not valid TOML: {exc}") from None
+    top = _Table(path, "", raw)
+    top.check_keys({"name", "scene", "sequence", "output", "seeds", "frames", "pca_floor", "models",
+                    "figures", "run"})
+    name = top.name("name")
+    if ("scene" in raw) == ("sequence" in raw):
+        raise ValueError(f"{path}: give exactly one of 'scene' (a scene to render) or 'sequence' "
+                         "(an existing sequence file)")
+    scene = top.file("scene", base)
+    sequence = top.file("sequence", base)
+    if scene is not None:
+        from bpfsim.scene import load_scene
+
+        load_scene(scene)     # scene errors now, naming the scene file and its key
+    out = top.get("output", (str,))
+    out_dir = Path(output) if output is not None else Path(out) if out else Path("out") / name
+    seeds = top.get("seeds", (list,), required=True)
+    if not seeds:
+        raise top.error("seeds", "needs at least one seed")
+    for k, s in enumerate(seeds):
+        if isinstance(s, bool) or not isinstance(s, int) or s < 0:
+            raise ValueError(f"{path}: seeds[{k}]: must be an integer >= 0, got {s!r}")
+    if len(set(seeds)) != len(seeds):
+        raise top.error("seeds", f"must be distinct, got {seeds}")
+    frames = top.integer("frames", lo=2)
+    floor = top.get("pca_floor", (bool,), False)
+
+    models = None
+    if "models" in raw:
+        t = _Table(path, "models", raw["models"])
+        t.check_keys({"dir", "seed", "eta", "states", "max_iter", "tol", "min_covar", "activities"})
+        d = t.get("dir", (str,))
+        if d is not None:
+            extra = sorted(set(raw["models"]) - {"dir"})
+            if extra:
+                raise t.error(extra[0], "cannot be combined with 'models.dir' (reused models are not trained)")
+            dpath = Path(d) if Path(d).is_absolute() else base / d
+            if not (dpath / "manifest.json").is_file():
+                raise t.error("dir", f"{d!r} is not an activity-model directory (no manifest.json; "
+                                     "see 'bpfsim train')")
+            models = ModelsSpec(dir=dpath)
+        else:
+            acts = None
+            if "activities" in raw["models"]:
+                a = _Table(path, "models.activities", raw["models"]["activities"])
+                if not a.data:
+                    raise a.error("", "needs at least one activity")
+                acts = {}
+                for act, pats in a.data.items():
+                    if not _NAME_RE.match(act):
+                        raise a.error(act, "activity names must be letters, digits, '.', '_' or '-'")
+                    if isinstance(pats, str):
+                        pats = [pats]
+                    if not isinstance(pats, list) or not pats or not all(isinstance(p, str) for p in pats):
+                        raise a.error(act, f"must be a clip path or a list of them, got {pats!r}")
+                    acts[act] = tuple(p if Path(p).is_absolute() else str(base / p) for p in pats)
+            models = ModelsSpec(seed=t.integer("seed", 0, lo=0), eta=t.integer("eta", 4, lo=1),
+                                states=t.integer("states", 30, lo=1), max_iter=t.integer("max_iter", 2000, lo=1),
+                                tol=t.number("tol", 1e-2, lo=0.0), min_covar=t.number("min_covar", 1e-4, lo=0.0),
+                                activities=acts)
+
+    figures = FiguresSpec()
+    if "figures" in raw:
+        t = _Table(path, "figures", raw["figures"])
+        t.check_keys({"error_every", "overlay_every", "cameras"})
+        cams = t.get("cameras", (list,), [0, 1])
+        if not cams or not all(isinstance(c, int) and not isinstance(c, bool) and c >= 0 for c in cams):
+            raise t.error("cameras", f"must be a non-empty list of camera indices >= 0, got {cams!r}")
+        figures = FiguresSpec(error_every=t.integer("error_every", 1, lo=1),
+                              overlay_every=t.integer("overlay_every", 200, lo=1), cameras=tuple(cams))
+
+    runs_raw = top.get("run", (list,), required=True)
+    if not runs_raw:
+        raise top.error("run", "needs at least one [[run]] table")
+    runs, labels = [], set()
+    for k, r in enumerate(runs_raw):
+        t = _Table(path, f"run[{k}]", r)
+        t.check_keys({"label", "method", "particles", "layers", "survival"})
+        label = t.name("label")
+        if label in labels:
+            raise t.error("label", f"{label!r} is used by an earlier run; labels must be distinct")
+        labels.add(label)
+        method = t.get("method", (str,), required=True)
+        if method not in METHODS:
+            raise t.error("method", f"must be 'apf' or 'hmm', got {method!r}")
+        runs.append(RunSpec(label=label, method=method, particles=t.integer("particles", 40, lo=1),
+                            layers=t.integer("layers", 5, lo=1), survival=t.number("survival", 0.5, lo=0.0, hi=1.0)))
+    return Experiment(path=path, name=name, output=out_dir, seeds=tuple(seeds), runs=tuple(runs), scene=scene,
+                      sequence=sequence, models=models, pca_floor=floor, frames=frames, figures=figures)
+
+
+# ------------------------------------------------------------------- helpers
+def write_text_atomic(path, text: str) -> Path:
+    """Write ``text`` to ``path`` via a temporary file in the same folder and ``os.replace``."""
+    path = Path(path)
+    path.parent.mkdir(parents=True, exist_ok=True)
+    tmp = path.with_name(f".{path.name}.{os.getpid()}.tmp")
+    try:
+        tmp.write_text(text)
+        os.replace(tmp, path)
+    finally:
+        if tmp.exists():
+            tmp.unlink()
+    return path
+
+
+def _say(progress: bool, msg: str) -> None:
+    if progress:
+        print(msg, file=sys.stderr, flush=True)
+
+
+STEPS = ("sequence", "models", "floor", "track", "results")
+
+
+def _step(progress: bool, name: str, what: str) -> None:
+    k = STEPS.index(name) + 1
+    _say(progress, f"== step {k}/{len(STEPS)}: {name} -- {what}")
+
+
+def run_file(exp: Experiment, run: RunSpec, seed: int) -> Path:
+    """Where the run file of ``run`` with ``seed`` goes: ``OUTPUT/runs/<label>-seed<seed>.mcap``."""
+    return exp.output / "runs" / f"{run.label}-seed{seed}.mcap"
+
+
+# ------------------------------------------------------------------- steps
+def ensure_sequence(exp: Experiment, fresh: bool = False, progress: bool = True):
+    """Step 1: the sequence file, rendered from the scene if needed; returns ``(path, Sequence)``."""
+    from bpfsim.seqio import read_sequence
+
+    if exp.sequence is not None:
+        _say(progress, f"[sequence] {exp.sequence} (given)")
+        return exp.sequence, read_sequence(exp.sequence)
+    scene_text = exp.scene.read_text()
+    out = exp.output / f"{exp.scene.stem}.mcap"
+    if not fresh and out.is_file() and out.stat().st_mtime > exp.scene.stat().st_mtime:
+        seq = read_sequence(out)
+        if seq.scene_toml == scene_text:
+            _say(progress, f"[sequence] reusing {out} ({seq.n_frames} frames, newer than {exp.scene})")
+            return out, seq
+        _say(progress, f"[sequence] {out} was rendered from another version of {exp.scene}; rendering again")
+    from bpfsim.generate import GenerateStats, generate
+    from bpfsim.scene import load_scene
+
+    spec = load_scene(exp.scene)
+    _say(progress, f"[sequence] rendering {exp.scene} -> {out}")
+    stats = GenerateStats()
+    generate(spec, out, progress=progress, stats=stats)
+    _say(progress, f"[sequence] {stats.frames} frames x {stats.cameras} cameras in "
+                   f"{stats.wall_s + stats.stages['load']:.1f} s")
+    return out, read_sequence(out)
+
+
+def _training_clips(spec: ModelsSpec) -> dict:
+    from bpfsim.training import default_training_set, expand_clip_patterns
+
+    if spec.activities is None:
+        return default_training_set()
+    return {act: expand_clip_patterns(p) for act, p in spec.activities.items()}
+
+
+def ensure_models(exp: Experiment, fresh: bool = False, progress: bool = True) -> Path | None:
+    """Step 2: the activity-model directory (None when the experiment needs none).
+
+    Trained models go to ``OUTPUT/models`` (written to a temporary folder and
+    renamed when complete); their manifest's ``meta.experiment_training``
+    records the settings, and models with the same settings are reused.
+    """
+    if not exp.needs_models:
+        return None
+    spec = exp.models or ModelsSpec()
+    if spec.dir is not None:
+        _say(progress, f"[models] {spec.dir} (given)")
+        return spec.dir
+    from bpfsim.training import clip_name, load_training_clip, train_activity_models
+
+    out = exp.output / "models"
+    paths = _training_clips(spec)
+    settings = spec.training_settings()
+    settings["clips"] = {a: [clip_name(p) for p in ps] for a, ps in paths.items()}
+    man = out / "manifest.json"
+    if not fresh and man.is_file():
+        try:
+            cached = json.loads(man.read_text()).get("meta", {}).get("experiment_training")
+        except (OSError, json.JSONDecodeError):
+            cached = None
+        if cached == settings:
+            _say(progress, f"[models] reusing {out} (trained with the same settings)")
+            return out
+    n = sum(len(p) for p in paths.values())
+    _say(progress, f"[models] training {', '.join(paths)} from {n} clips "
+                   f"({spec.states} states, eta {spec.eta}, seed {spec.seed}) -> {out}")
+    clips = {a: [load_training_clip(p) for p in ps] for a, ps in paths.items()}
+    from tqdm import tqdm
+
+    bars: dict = {}
+
+    def callback(act, it, ll):
+        if not progress:
+            return
+        if act not in bars:
+            for b in bars.values():
+                b.close()
+            bars[act] = tqdm(total=spec.max_iter, desc=f"train {act}", unit="iter", file=sys.stderr, leave=True)
+        bars[act].update(1)
+        bars[act].set_postfix_str(f"loglik {ll:.1f}", refresh=False)
+
+    try:
+        models = train_activity_models(clips, eta=spec.eta, n_states=spec.states, random_state=spec.seed,
+                                       n_iter=spec.max_iter, tol=spec.tol, min_covar=spec.min_covar,
+                                       callback=callback)
+    finally:
+        for b in bars.values():
+            b.close()
+    models.meta["seed"] = spec.seed
+    models.meta["experiment_training"] = settings
+    tmp = exp.output / ".models.partial"
+    if tmp.exists():
+        shutil.rmtree(tmp)
+    models.save(tmp)
+    if out.exists():
+        shutil.rmtree(out)
+    os.replace(tmp, out)
+    return out
+
+
+def pca_floor(sequence, models, frames: int | None = None) -> float:
+    """The PCA floor of a sequence: the error (mm) left by the activity space alone.
+
+    Every ground-truth configuration (31-D) is projected to the features
+    ``z = (omega', f)`` (9 + eta) with the held-out subject mean
+    (:func:`bpfsim.training.held_out_subject_mean`, from the subject's clips
+    other than the tracked ones) and mapped back; the floor is the mean over
+    frames ``1..F-1`` (as :func:`bpfsim.runlog.summarise`) of the mean
+    joint-centre distance to ``sequence.gt_joints``.  No tracker using the
+    space can, on average, do better than this.
+
+    Parameters
+    ----------
+    sequence : bpfsim.seqio.Sequence
+    models : path-like or tracker.activity.ActivityModels
+    frames : int, optional
+        Only the first ``frames`` frames.
+    """
+    from bpfsim.tracking import sequence_clips
+    from bpfsim.training import held_out_subject_mean
+    from tracker.activity import ActivityModels
+    from tracker.body import joint_centres
+
+    if not isinstance(models, ActivityModels):
+        models = ActivityModels.load(models)
+    clips = sequence_clips(sequence)
+    if not clips:
+        raise ValueError(f"{sequence.path}: the sequence names no MoCap clips, so the subject's mean pose "
+                         "for the PCA floor cannot be found")
+    space = models.space
+    mean = held_out_subject_mean(space, clips)
+    n = sequence.n_frames if frames is None else min(frames, sequence.n_frames)
+    x = np.asarray(sequence.gt_config[:n], float)
+    x_rec = space.from_features(space.to_features(x, mean), mean)
+    err = np.linalg.norm(joint_centres(sequence.body, x_rec) - sequence.gt_joints[:n], axis=-1).mean(-1) * 1000.0
+    return float(np.nanmean(err[1:])) if n > 1 else float("nan")
+
+
+# ------------------------------------------------------------------- results
+_QUANTITIES = ("mean_mm", "max_mm", "lost_frames", "activity_accuracy", "fps")
+
+
+def _mean_std(values) -> tuple[float, float]:
+    v = np.array([np.nan if x is None else x for x in values], float)
+    v = v[np.isfinite(v)]
+    if v.size == 0:
+        return float("nan"), float("nan")
+    return float(v.mean()), float(v.std(ddof=1)) if v.size > 1 else float("nan")
+
+
+def results_rows(exp: Experiment, summaries: dict) -> list[dict]:
+    """One row per run label: settings, then ``Q`` / ``Q_std`` over the seeds (see the module docs).
+
+    ``summaries`` maps label -> {seed: :func:`bpfsim.runlog.summarise` dict}.
+    """
+    rows = []
+    for r in exp.runs:
+        per_seed = summaries.get(r.label, {})
+        row = {"label": r.label, "method": r.method, "particles": r.particles, "layers": r.layers,
+               "survival": r.survival, "seeds": " ".join(str(s) for s in per_seed),
+               "n_seeds": len(per_seed), "complete": all(s.get("complete", False) for s in per_seed.values())}
+        for q in _QUANTITIES:
+            row[q], row[f"{q}_std"] = _mean_std([s.get(q) for s in per_seed.values()])
+        rows.append(row)
+    return rows
+
+
+def _csv_value(v):
+    if isinstance(v, float):
+        return "" if not math.isfinite(v) else repr(v)
+    return v
+
+
+def results_csv(rows: list[dict]) -> str:
+    """The rows as CSV text (floats in full; NaN as an empty field)."""
+    buf = io.StringIO()
+    if rows:
+        w = csv.DictWriter(buf, fieldnames=list(rows[0]), lineterminator="\n")
+        w.writeheader()
+        for row in rows:
+            w.writerow({k: _csv_value(v) for k, v in row.items()})
+    return buf.getvalue()
+
+
+def _pm(m: float, s: float, fmt: str, scale: float = 1.0) -> str:
+    if not math.isfinite(m):
+        return "–"
+    text = format(m * scale, fmt)
+    return text if not math.isfinite(s) else f"{text} ± {format(s * scale, fmt)}"
+
+
+def results_markdown(exp: Experiment, rows: list[dict], summaries: dict, floor: float | None = None,
+                     sequence: str = "") -> str:
+    """``results.md``: the table over seeds, the PCA floor, and every seed's numbers."""
+    lines = [f"# {exp.name}", ""]
+    if sequence:
+        lines += [f"Sequence `{sequence}`; seeds {', '.join(map(str, exp.seeds))}"
+                  + (f"; first {exp.frames} frames" if exp.frames else "") + ".", ""]
+    lines += ["Mean ± standard deviation over seeds (sample s.d.; none for one seed). "
+              "Errors: mean distance over the 15 joint centres, frames 1.. (frame 0 is the "
+              "ground-truth start); lost: error > 150 mm; frames/s: filter time only.", "",
+              "| run | method | particles x layers | seeds | mean error (mm) | max error (mm) | lost frames "
+              "| activity accuracy (%) | frames/s |",
+              "|---|---|---|---|---|---|---|---|---|"]
+    for r in rows:
+        lines.append(f"| {r['label']} | {r['method']} | {r['particles']} x {r['layers']} | {r['n_seeds']} "
+                     f"| {_pm(r['mean_mm'], r['mean_mm_std'], '.1f')} | {_pm(r['max_mm'], r['max_mm_std'], '.1f')} "
+                     f"| {_pm(r['lost_frames'], r['lost_frames_std'], '.1f')} "
+                     f"| {_pm(r['activity_accuracy'], r['activity_accuracy_std'], '.1f', 100.0)} "
+                     f"| {_pm(r['fps'], r['fps_std'], '.1f')} |")
+    if floor is not None:
+        lines += ["", f"PCA floor of the sequence (ground truth through the activity space): {floor:.1f} mm."]
+    lines += ["", "## Per seed", "",
+              "| run | seed | frames | mean (mm) | median (mm) | max (mm) | lost | activity accuracy (%) "
+              "| frames/s | complete |",
+              "|---|---|---|---|---|---|---|---|---|---|"]
+    for label, per_seed in summaries.items():
+        for seed, s in per_seed.items():
+            acc = s.get("activity_accuracy")
+            lines.append(f"| {label} | {seed} | {s['frames']} | {s['mean_mm']:.1f} | {s['median_mm']:.1f} "
+                         f"| {s['max_mm']:.1f} | {s['lost_frames']} | {'–' if acc is None else f'{100 * acc:.1f}'} "
+                         f"| {s['fps']:.1f} | {'yes' if s['complete'] else 'NO'} |")
+    return "\n".join(lines) + "\n"
+
+
+def json_safe(v):
+    """``v`` with NaN/inf floats as None and paths as strings (strict JSON)."""
+    if isinstance(v, float) and not math.isfinite(v):
+        return None
+    if isinstance(v, dict):
+        return {str(k): json_safe(x) for k, x in v.items()}
+    if isinstance(v, (list, tuple)):
+        return [json_safe(x) for x in v]
+    if isinstance(v, Path):
+        return str(v)
+    return v
+
+
+# ------------------------------------------------------------------- driver
+@dataclass
+class ExperimentResult:
+    """What :func:`run_experiment` made.
+
+    Attributes
+    ----------
+    experiment : Experiment
+    sequence_path : Path
+    models_dir : Path or None
+    run_files : dict of str -> dict of int -> Path
+        label -> seed -> run file.
+    summaries : dict of str -> dict of int -> dict
+        :func:`bpfsim.runlog.summarise` of every run file.
+    rows : list of dict
+        :func:`results_rows`.
+    floor : float or None
+        PCA floor, mm.
+    files : dict of str -> Path
+        ``results_md``, ``results_csv``, ``results_json``.
+    figures : list of Path
+    """
+
+    experiment: Experiment
+    sequence_path: Path
+    models_dir: Path | None
+    run_files: dict
+    summaries: dict
+    rows: list
+    floor: float | None
+    files: dict
+    figures: list
+
+
+def _reusable(path: Path, config: dict, seq_path: Path, n_frames: int, newer_than: list[Path]) -> bool:
+    from bpfsim.runlog import read_run
+
+    if not path.is_file():
+        return False
+    mtime = path.stat().st_mtime
+    if any(p.exists() and p.stat().st_mtime >= mtime for p in newer_than):
+        return False
+    try:
+        log = read_run(path)
+    except ValueError:
+        return False
+    config = json.loads(json.dumps(config))      # tuples -> lists, as the run file stores them
+    return (log.complete and log.run.get("config") == config and log.run.get("sequence") == str(seq_path)
+            and len(log.frames) == n_frames)
+
+
+def run_experiment(exp: Experiment, fresh: bool = False, progress: bool = True,
+                   figures: bool = True) -> ExperimentResult:
+    """Run every step of an experiment (see the module docs) and write its results.
+
+    Parameters
+    ----------
+    exp : Experiment
+    fresh : bool
+        Render, train and track again even where outputs could be reused.
+    progress : bool
+        Step headers and tqdm bars on stderr.
+    figures : bool
+        Write the figures.
+    """
+    from bpfsim.commands.track import run_tracking
+    from bpfsim.runlog import read_run, summarise
+    from bpfsim.tracking import RunConfig
+
+    exp.output.mkdir(parents=True, exist_ok=True)
+    _step(progress, "sequence", "the frames to track")
+    seq_path, seq = ensure_sequence(exp, fresh, progress)
+    _step(progress, "models", "activity models" if exp.needs_models else "none needed (apf only)")
+    models_dir = ensure_models(exp, fresh, progress)
+    n = seq.n_frames if exp.frames is None else min(exp.frames, seq.n_frames)
+
+    floor = None
+    _step(progress, "floor", "PCA floor of the ground truth" if exp.pca_floor else "not asked for")
+    if exp.pca_floor:
+        floor = pca_floor(seq, models_dir, frames=n)
+        _say(progress, f"[floor] PCA floor of {seq_path.name}: {floor:.1f} mm")
+
+    run_files: dict = {}
+    jobs = [(r, s) for r in exp.runs for s in exp.seeds]
+    _step(progress, "track", f"{len(exp.runs)} run(s) x {len(exp.seeds)} seed(s), {n} frames each")
+    newer = [seq_path] + ([models_dir / "manifest.json"] if models_dir is not None else [])
+    for k, (r, seed) in enumerate(jobs, 1):
+        out = run_file(exp, r, seed)
+        run_files.setdefault(r.label, {})[seed] = out
+        config = RunConfig(method=r.method, particles=r.particles, layers=r.layers, survival=r.survival,
+                           seed=seed, models=str(models_dir) if models_dir else None)
+        head = f"[track {k}/{len(jobs)}] {r.label} ({r.method} {r.particles}x{r.layers}) seed {seed}"
+        if not fresh and _reusable(out, asdict(config), seq_path, n, newer):
+            _say(progress, f"{head}: reusing {out}")
+            continue
+        _say(progress, f"{head} -> {out}")
+        run_tracking(seq_path, out, method=r.method, models=models_dir, particles=r.particles, layers=r.layers,
+                     survival=r.survival, seed=seed, frames=n, quiet=not progress, sequence=seq)
+
+    # results: recomputed from the files, exactly as 'bpfsim inspect' does
+    _step(progress, "results", f"tables and figures in {exp.output}")
+    logs = {lab: {s: read_run(p) for s, p in per.items()} for lab, per in run_files.items()}
+    summaries = {lab: {s: summarise(log) for s, log in per.items()} for lab, per in logs.items()}
+    rows = results_rows(exp, summaries)
+    files = {
+        "results_md": write_text_atomic(exp.output / "results.md",
+                                        results_markdown(exp, rows, summaries, floor, str(seq_path))),
+        "results_csv": write_text_atomic(exp.output / "results.csv", results_csv(rows)),
+        "results_json": write_text_atomic(exp.output / "results.json", json.dumps(json_safe({
+            "name": exp.name, "experiment": str(exp.path), "sequence": str(seq_path),
+            "models": str(models_dir) if models_dir else None, "seeds": list(exp.seeds),
+            "frames": n, "pca_floor_mm": floor, "rows": rows,
+            "runs": {lab: {str(s): {"file": str(run_files[lab][s]), "summary": summ} for s, summ in per.items()}
+                     for lab, per in summaries.items()},
+        }), indent=1) + "\n"),
+    }
+    figs = []
+    if figures:
+        _say(progress, f"[figures] {exp.output / 'figures'}")
+        figs = write_figures(exp, logs, seq, floor)
+    _say(progress, f"[results] {files['results_md']}, {files['results_csv']}")
+    return ExperimentResult(experiment=exp, sequence_path=seq_path, models_dir=models_dir, run_files=run_files,
+                            summaries=summaries, rows=rows, floor=floor, files=files, figures=figs)
+
+
+def write_figures(exp: Experiment, logs: dict, sequence, floor: float | None = None) -> list[Path]:
+    """The experiment's figures for its first seed: error, share (hmm runs), overlay."""
+    from bpfsim.figures import error_figure, overlay_figure, share_figure
+
+    seed = exp.seeds[0]
+    first = {lab: per[seed] for lab, per in logs.items()}
+    d = exp.output / "figures"
+    figs = [error_figure(first, d / "error.png", every=exp.figures.error_every, pca_floor=floor,
+                         title=f"{exp.name}: error per frame (seed {seed})")]
+    for r in exp.runs:
+        if r.method == "hmm":
+            figs.append(share_figure(first[r.label], d / f"share-{r.label}.png",
+                                     title=f"{exp.name}: particles per activity model, {r.label} (seed {seed})"))
+    figs.append(overlay_figure(sequence, first, d / "overlay.png", cameras=exp.figures.cameras,
+                               every=exp.figures.overlay_every))
+    return figs

@@ -1,0 +1,292 @@
+"""Tests for bpfsim.experiment, bpfsim.figures and the experiment / compare / inspect --plot / demo commands.
+
+One tiny experiment (scenes/regress-s16.toml: 40 frames at 328 x 245; models
+trained on three clips with 8 states and 20 Baum-Welch iterations; apf and hmm
+at 8 particles x 2 layers; seeds 1 and 2) is run once per module; the tests
+read what it wrote.  Without OSMesa the scene is rendered by the fake backend.
+"""
+
+from __future__ import annotations
+
+import csv
+import json
+import math
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from bpfsim.cli import main
+from bpfsim.experiment import load_experiment, parse_experiment, pca_floor, run_experiment
+from bpfsim.runlog import read_run, summarise
+
+ROOT = Path(__file__).resolve().parents[2]
+SCENES = ROOT / "scenes"
+CMU = SCENES / "cmu"
+PNG_MAGIC = b"\x89PNG\r\n\x1a\n"
+
+
+def is_png(path: Path) -> bool:
+    """A readable PNG with some pixels."""
+    import cv2
+
+    path = Path(path)
+    if not path.is_file() or path.read_bytes()[:8] != PNG_MAGIC:
+        return False
+    img = cv2.imread(str(path))
+    return img is not None and img.shape[0] > 50 and img.shape[1] > 50
+
+
+def scene_file(tmp: Path) -> Path:
+    """scenes/regress-s16.toml, or a fake-backend copy of it when OSMesa is missing."""
+    from bpfsim.render.pyrender_backend import osmesa_library_available
+
+    scene = SCENES / "regress-s16.toml"
+    assert scene.is_file(), "scenes/regress-s16.toml is missing"
+    if osmesa_library_available()[0]:
+        return scene
+    text = scene.read_text().replace('"cmu/', f'"{CMU.as_posix()}/').replace('"pyrender"', '"fake"')
+    out = tmp / "regress-fake.toml"
+    out.write_text(text)
+    return out
+
+
+def experiment_text(scene: Path, output: Path, extra: str = "") -> str:
+    return f'''
+name = "tiny"
+scene = "{scene.as_posix()}"
+output = "{output.as_posix()}"
+seeds = [1, 2]
+pca_floor = true
+{extra}
+[models]
+seed = 0
+states = 8
+max_iter = 20
+[models.activities]
+walk = ["{(CMU / '35_01.amc').as_posix()}", "{(CMU / '07_01.amc').as_posix()}"]
+jog = ["{(CMU / '35_17.amc').as_posix()}"]
+
+[figures]
+overlay_every = 20
+
+[[run]]
+label = "apf"
+method = "apf"
+particles = 8
+layers = 2
+
+[[run]]
+label = "hmm"
+method = "hmm"
+particles = 8
+layers = 2
+'''
+
+
+@pytest.fixture(scope="module")
+def tiny(tmp_path_factory):
+    """The tiny experiment, run once: (experiment file, ExperimentResult)."""
+    d = tmp_path_factory.mktemp("exp")
+    path = d / "tiny.toml"
+    path.write_text(experiment_text(scene_file(d), d / "out"))
+    return path, run_experiment(load_experiment(path), progress=False)
+
+
+# ------------------------------------------------------------------ file errors
+def _parse(tmp_path: Path, text: str):
+    seq = tmp_path / "seq.mcap"
+    seq.write_bytes(b"")      # parse_experiment only checks that input files exist
+    path = tmp_path / "bad.toml"
+    return parse_experiment(text.replace("SEQ", seq.as_posix()), path)
+
+
+GOOD = '''name = "x"
+sequence = "SEQ"
+seeds = [1]
+[[run]]
+label = "a"
+method = "apf"
+'''
+
+
+def test_minimal_file_parses_with_defaults(tmp_path):
+    exp = _parse(tmp_path, GOOD)
+    assert exp.output == Path("out") / "x" and exp.seeds == (1,) and not exp.needs_models
+    r = exp.runs[0]
+    assert (r.method, r.particles, r.layers, r.survival) == ("apf", 40, 5, 0.5)
+
+
+@pytest.mark.parametrize("text, key", [
+    (GOOD + "partcles = 3\n", "'run[0].partcles'"),
+    ('colour = 1\n' + GOOD, "'colour'"),
+    (GOOD + '[models]\nseeed = 1\n', "'models.seeed'"),
+    (GOOD + '[figures]\nevery = 1\n', "'figures.every'"),
+    (GOOD + '[[run]]\nlabel = "b"\nmethod = "hmm"\nlayer = 2\n', "'run[1].layer'"),
+])
+def test_unknown_key_names_file_and_key(tmp_path, text, key):
+    with pytest.raises(ValueError) as exc:
+        _parse(tmp_path, text)
+    msg = str(exc.value)
+    assert msg.startswith(str(tmp_path / "bad.toml")) and "unknown key" in msg and key in msg
+
+
+@pytest.mark.parametrize("text, needle", [
+    (GOOD.replace('"apf"', '"pf"'), "run[0].method: must be 'apf' or 'hmm'"),
+    (GOOD.replace("seeds = [1]\n", ""), "missing required key 'seeds'"),
+    (GOOD.replace("seeds = [1]", "seeds = [1, 1]"), "seeds: must be distinct"),
+    (GOOD.replace("seeds = [1]", "seeds = [-1]"), "seeds[0]: must be an integer >= 0"),
+    (GOOD + '[[run]]\nlabel = "a"\nmethod = "hmm"\n', "run[1].label: 'a' is used"),
+    (GOOD.replace('sequence = "SEQ"', 'sequence = "SEQ"\nscene = "s.toml"'), "exactly one of 'scene'"),
+    (GOOD.replace('"SEQ"', '"nope.mcap"'), "sequence: no such file 'nope.mcap'"),
+    (GOOD + "[[run]]\nlabel = \"b\"\nmethod = \"apf\"\nsurvival = 1.5\n", "run[1].survival: must be a number in (0"),
+    (GOOD + "[models]\ndir = \"m\"\n", "models.dir: 'm' is not an activity-model directory"),
+    (GOOD.replace("[[run]]", "frames = 1\n[[run]]"), "frames: must be an integer >= 2"),
+    (GOOD + "[[run]\n", "not valid TOML"),
+])
+def test_bad_values_name_file_and_key(tmp_path, text, needle):
+    with pytest.raises(ValueError) as exc:
+        _parse(tmp_path, text)
+    assert str(exc.value).startswith(str(tmp_path / "bad.toml")) and needle in str(exc.value)
+
+
+def test_shipped_experiment_files_parse():
+    for name, particles in (("fig1-walk", 20), ("fig23-combo", 40)):
+        exp = load_experiment(SCENES / f"{name}.toml")
+        assert exp.name == name and exp.seeds == (1, 2, 3, 4, 5) and exp.output == Path("out") / name
+        assert [(r.method, r.particles, r.layers) for r in exp.runs] == [("apf", particles, 5), ("hmm", particles, 5)]
+        assert exp.scene.is_file() and exp.pca_floor
+
+
+# ------------------------------------------------------------------ the tiny experiment
+def test_results_match_the_run_files(tiny):
+    _, res = tiny
+    out = res.experiment.output
+    rows = list(csv.DictReader((out / "results.csv").open()))
+    assert [r["label"] for r in rows] == ["apf", "hmm"]
+    md = (out / "results.md").read_text()
+    for row in rows:
+        files = res.run_files[row["label"]]
+        assert sorted(files) == [1, 2] and row["n_seeds"] == "2" and row["complete"] == "True"
+        sums = [summarise(read_run(files[s])) for s in (1, 2)]
+        assert all(s["complete"] and s["frames"] == 39 for s in sums)
+        for q in ("mean_mm", "max_mm", "lost_frames", "fps") + (("activity_accuracy",) if row["label"] == "hmm" else ()):
+            v = np.array([s[q] for s in sums], float)
+            assert float(row[q]) == pytest.approx(v.mean(), rel=1e-12)
+            assert float(row[f"{q}_std"]) == pytest.approx(v.std(ddof=1), rel=1e-9, abs=1e-12)
+        m = np.mean([s["mean_mm"] for s in sums])
+        sd = np.std([s["mean_mm"] for s in sums], ddof=1)
+        assert f"| {m:.1f} ± {sd:.1f} |" in md
+        for s, seed in zip(sums, (1, 2)):
+            assert f"| {row['label']} | {seed} | 39 | {s['mean_mm']:.1f} | {s['median_mm']:.1f} |" in md
+    assert rows[0]["activity_accuracy"] == ""          # plain APF: no classifier
+    j = json.loads((out / "results.json").read_text())
+    assert j["runs"]["hmm"]["2"]["summary"]["mean_mm"] == summarise(read_run(res.run_files["hmm"][2]))["mean_mm"]
+
+
+def test_pca_floor(tiny):
+    from bpfsim.seqio import read_sequence
+
+    _, res = tiny
+    assert res.floor is not None and 1.0 < res.floor < 100.0
+    assert f"PCA floor of the sequence (ground truth through the activity space): {res.floor:.1f} mm" in \
+        (res.experiment.output / "results.md").read_text()
+    seq = read_sequence(res.sequence_path)
+    assert pca_floor(seq, res.models_dir) == pytest.approx(res.floor)
+    # fewer frames: a different mean, still finite
+    assert math.isfinite(pca_floor(seq, res.models_dir, frames=10))
+
+
+def test_figures_are_pngs(tiny):
+    _, res = tiny
+    d = res.experiment.output / "figures"
+    assert sorted(p.name for p in res.figures) == ["error.png", "overlay.png", "share-hmm.png"]
+    assert all(p.parent == d and is_png(p) for p in res.figures)
+    assert not list(d.glob(".*"))                      # no temporary files left
+
+
+def test_rerun_reuses_everything(tiny, capsys):
+    path, res = tiny
+    files = [res.sequence_path, res.models_dir / "manifest.json"] + \
+            [p for per in res.run_files.values() for p in per.values()]
+    before = [p.stat().st_mtime_ns for p in files]
+    assert main(["experiment", str(path), "--quiet", "--no-figures"]) == 0
+    assert [p.stat().st_mtime_ns for p in files] == before
+    out = capsys.readouterr().out
+    assert "| apf | apf | 8 x 2 | 2 |" in out and "| hmm | hmm | 8 x 2 | 2 |" in out
+    assert "wrote " in out and "results.csv" in out
+
+
+def test_compare_prints_both_runs(tiny, capsys, tmp_path):
+    _, res = tiny
+    a, h = res.run_files["apf"][1], res.run_files["hmm"][1]
+    plot = tmp_path / "cmp.png"
+    assert main(["compare", str(a), str(h), "-o", str(plot)]) == 0
+    out = capsys.readouterr().out
+    assert a.name in out and h.name in out and "apf 8x2 seed 1" in out and "hmm 8x2 seed 1" in out
+    for row in ("frames", "mean (mm)", "median (mm)", "max (mm)", "lost frames", "frames/s",
+                "activity accuracy (%)", "complete"):
+        assert row in out
+    sa = summarise(read_run(a))
+    assert f"{sa['mean_mm']:.1f}" in out and is_png(plot)
+    assert main(["compare", str(a), str(h), "--json"]) == 0
+    j = json.loads(capsys.readouterr().out)
+    assert [r["summary"]["mean_mm"] for r in j["runs"]] == [sa["mean_mm"], summarise(read_run(h))["mean_mm"]]
+
+
+def test_compare_needs_two_runs(tiny, capsys):
+    _, res = tiny
+    assert main(["compare", str(res.run_files["apf"][1])]) == 2
+    assert "at least two" in capsys.readouterr().err
+
+
+def test_inspect_plot_writes_figures(tiny, tmp_path, capsys):
+    _, res = tiny
+    run = res.run_files["hmm"][1]
+    assert main(["inspect", str(run), "--plot", str(tmp_path / "plots"), "--json"]) == 0
+    j = json.loads(capsys.readouterr().out)
+    names = sorted(Path(f).name for f in j["figures"])
+    assert names == ["hmm-seed1-error.png", "hmm-seed1-overlay.png", "hmm-seed1-share.png"]
+    assert all(is_png(f) for f in j["figures"])
+    assert j["mean_mm"] == summarise(read_run(run))["mean_mm"]
+
+
+def test_figure_functions(tiny, tmp_path):
+    import dataclasses
+
+    from bpfsim import figures
+    from bpfsim.seqio import read_sequence
+
+    _, res = tiny
+    logs = {lab: read_run(per[1]) for lab, per in res.run_files.items()}
+    assert is_png(figures.error_figure(logs, tmp_path / "e.png", every=5, pca_floor=20.0))
+    assert is_png(figures.error_figure(logs["apf"], tmp_path / "e1.png"))
+    assert is_png(figures.share_figure(logs["hmm"], tmp_path / "s.png"))
+    assert is_png(figures.compare_figure(list(logs.values()), tmp_path / "c.png"))
+    # a sequence without images whose file is gone: the silhouettes are drawn
+    seq = dataclasses.replace(read_sequence(res.sequence_path), path=tmp_path / "gone.mcap")
+    assert is_png(figures.overlay_figure(seq, logs, tmp_path / "o.png", cameras=(0, 3), every=200))
+    with pytest.raises(ValueError):
+        figures.error_figure({}, tmp_path / "none.png")
+    assert figures.label_spans(["walk", "walk", "jog", "jog", "jog", "walk"]) == \
+        [("walk", 0, 2), ("jog", 2, 5), ("walk", 5, 6)]
+
+
+def test_demo_table_equals_inspect(tiny, capsys):
+    """The demo prints summarise() of its run files, formatted: the same numbers as inspect --json."""
+    from bpfsim.commands.demo import demo_experiment, summary_markdown
+
+    _, res = tiny
+    rows = []
+    for lab in ("apf", "hmm"):
+        assert main(["inspect", str(res.run_files[lab][1]), "--json"]) == 0
+        rows.append((lab, json.loads(capsys.readouterr().out)))
+    table = summary_markdown(rows).splitlines()
+    assert table[0] == "| method | frames | mean mm | median mm | max mm | lost | activity accuracy | frames/s |"
+    for line, (lab, s) in zip(table[2:], rows):
+        acc = "–" if "activity_accuracy" not in s else f"{100 * s['activity_accuracy']:.1f} %"
+        assert line == (f"| {lab} | {s['frames']} | {s['mean_mm']:.1f} | {s['median_mm']:.1f} | {s['max_mm']:.1f} "
+                        f"| {s['lost_frames']} | {acc} | {s['fps']:.1f} |")
+    exp = demo_experiment(Path("out/demo"), particles=40, layers=5, seed=0)
+    assert exp.scene.name == "combo-s16.toml" and [r.method for r in exp.runs] == ["apf", "hmm"]
+    assert exp.models is not None and exp.models.activities is None      # the default training set

@@ -1,0 +1,69 @@
+"""The filter on real rendered evidence: determinism, survival rate, tracking."""
+
+import numpy as np
+import pytest
+
+from bpfsim.runlog import read_run
+from bpfsim.commands.track import run_tracking
+from bpfsim.tracking import RunConfig, track_sequence
+from tracker.annealing import survival_rate
+from tracker.apf import AnnealedPF
+from tracker.dynamics import GaussianDynamics
+
+pytestmark = pytest.mark.osmesa
+
+
+@pytest.fixture(scope="module")
+def P():
+    from bpfsim.training import default_dispersion
+
+    return default_dispersion()
+
+
+def test_each_layer_keeps_the_asked_survival_rate(regress_seq, P):
+    from functools import partial
+    from tracker.weighting import Evidence, log_weights
+
+    seq = regress_seq
+    pf = AnnealedPF(GaussianDynamics(P), 60, 4, 0.5, "systematic", np.random.default_rng(3))
+    pf.start(seq.gt_config[0])
+    for t in range(1, 6):
+        res = pf.step(partial(log_weights, seq.body, evidence=Evidence(seq.cameras, seq.silhouettes[t], seq.edges[t])))
+        np.testing.assert_allclose(res.ess / 60, 0.5, atol=0.01)
+        assert np.all(np.diff(res.beta) > 0) or res.beta.size == 1   # the weighting sharpens layer by layer
+
+
+def test_apf_follows_the_walk(regress_seq, P):
+    res = track_sequence(regress_seq, RunConfig(method="apf", particles=60, layers=5, seed=7), P=P)
+    s = res.summary()
+    assert s["frames"] == regress_seq.n_frames - 1
+    assert s["mean_mm"] < 60 and s["lost_frames"] == 0
+
+
+def test_same_seed_gives_an_identical_run_file(regress_seq, tmp_path):
+    seq = regress_seq
+    a, b, c = (tmp_path / f"{k}.mcap" for k in "abc")
+    for path, seed in ((a, 11), (b, 11), (c, 12)):
+        run_tracking(seq.path, path, method="apf", particles=20, layers=3, seed=seed, frames=15, sequence=seq)
+    fa, fb, fc = (read_run(p).frames for p in (a, b, c))
+    strip = lambda fr: [{k: v for k, v in f.items() if k != "seconds"} for f in fr]
+    assert strip(fa) == strip(fb)
+    assert strip(fa) != strip(fc)
+
+
+def test_run_file_reports_progress_and_completeness(regress_seq, tmp_path):
+    seq = regress_seq
+    out = tmp_path / "run.mcap"
+    summary = run_tracking(seq.path, out, method="apf", particles=20, layers=3, seed=1, frames=12, sequence=seq)
+    log = read_run(out)
+    assert log.complete and len(log.frames) == 12
+    assert log.run["config"]["seed"] == 1 and log.run["software"].startswith("bpf ")
+    f = log.frames[5]
+    assert len(f["estimate"]) == 31 and np.shape(f["joints"]) == (15, 3) and len(f["ess"]) == 3
+    # a killed run: cut the file in half; it stays readable and says it is incomplete
+    data = out.read_bytes()
+    cut = tmp_path / "cut.mcap"
+    cut.write_bytes(data[: len(data) // 2])
+    part = read_run(cut)
+    assert not part.complete and 0 < len(part.frames) < 12
+    assert summary["frames"] == 11
