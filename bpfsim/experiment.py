@@ -468,7 +468,8 @@ def ensure_models(exp: Experiment, fresh: bool = False, progress: bool = True) -
         if act not in bars:
             for b in bars.values():
                 b.close()
-            bars[act] = tqdm(total=spec.max_iter, desc=f"train {act}", unit="iter", file=sys.stderr, leave=True)
+            bars[act] = tqdm(desc=f"train {act} (Baum-Welch, at most {spec.max_iter} iterations)", unit="iter",
+                             file=sys.stderr, leave=True)
         bars[act].update(1)
         bars[act].set_postfix_str(f"loglik {ll:.1f}", refresh=False)
 

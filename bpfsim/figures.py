@@ -114,6 +114,12 @@ def _colours(runs: dict) -> dict:
     return out
 
 
+def _ordinal(n: int) -> str:
+    """``1st``, ``2nd``, ``3rd``, ``5th``, ``11th``, ``200th``."""
+    suffix = "th" if 10 <= n % 100 <= 20 else {1: "st", 2: "nd", 3: "rd"}.get(n % 10, "th")
+    return f"{n}{suffix}"
+
+
 def label_spans(labels) -> list[tuple[str, int, int]]:
     """Runs of equal labels: ``[(label, first, stop), ...]`` with ``stop`` exclusive."""
     spans, start = [], 0
@@ -203,7 +209,7 @@ def error_figure(runs, path, every: int = 1, pca_floor: float | None = None, tit
     first = next(iter(runs.values()))
     seq = Path(str(first.run.get("sequence", ""))).stem
     ax.set_title(title if title is not None else f"error per frame{f' -- {seq}' if seq else ''}"
-                 + (f" (every {every}th frame)" if every > 1 else ""))
+                 + (f" (every {_ordinal(every)} frame)" if every > 1 else ""))
     return save_figure(fig, path)
 
 
@@ -254,10 +260,7 @@ def share_figure(log, path, title: str | None = None) -> Path:
     labels = _frame_labels(log)
     acts = [f.get("activity", "") for f in log.frames]
     cats = list(dict.fromkeys([*names, *labels, *acts]))
-    palette = [ACTIVITY_COLOURS.get(c) or cols.get(c) or _CYCLE[k % len(_CYCLE)] for k, c in enumerate(cats)]
-    for k, c in enumerate(cats):
-        if c in cols:
-            palette[k] = cols[c]
+    palette = [cols.get(c) or ACTIVITY_COLOURS.get(c) or _CYCLE[k % len(_CYCLE)] for k, c in enumerate(cats)]
     grid = np.array([[cats.index(v) for v in labels], [cats.index(v) for v in acts]], float)
     strip.imshow(grid, aspect="auto", interpolation="nearest", cmap=ListedColormap(palette),
                  vmin=-0.5, vmax=len(cats) - 0.5, extent=(fr[0] - 0.5, fr[-1] + 0.5, 1.5, -0.5))
@@ -404,7 +407,7 @@ def overlay_figure(sequence, runs, path, cameras=(0, 1), every: int = 200, max_c
         handles.append(Patch(fill=False, ec="#2ca02c", ls="--", label="ground truth"))
     fig.legend(handles=handles, loc="outside lower center", ncol=len(handles), fontsize=8, frameon=False)
     step = frames[1] - frames[0] if len(frames) > 1 else 0
-    when = (f"every {step}th frame" if len(frames) > 2 and all(b - a == step for a, b in zip(frames, frames[1:]))
+    when = (f"every {_ordinal(step)} frame" if len(frames) > 2 and all(b - a == step for a, b in zip(frames, frames[1:]))
             else "frames " + ", ".join(map(str, frames)))
     fig.suptitle(f"estimated cones over {'images' if kind == 'image' else 'silhouettes'}, {when}", fontsize=10)
     return save_figure(fig, path)

@@ -34,7 +34,13 @@ particle filtering".  Three layers, each usable on its own:
     covariances estimated from the same training clips at the tracking frame
     rate: ``P_omega`` (9, 9) for ``omega'`` and ``P_full`` (31, 31) for plain
     APF (second moments of frame-to-frame differences,
-    :func:`tracker.dynamics.estimate_P`).  :meth:`ActivityModels.save` writes a
+    :func:`tracker.dynamics.estimate_P`).  Each activity also gets its own
+    ``omega'`` covariance from its own clips (``P_omega_by_activity``), and a
+    particle's ``omega'`` noise comes from the model it belongs to: a jogger
+    travels ~5 cm per frame, a walker ~2 cm, and one matrix for both is too
+    wide for walking -- the paper reports that putting jogging data into P
+    made walking fail.  This is the one place where the tracker goes beyond
+    the paper, which used a single P.  :meth:`ActivityModels.save` writes a
     directory of ``.npz`` files plus ``manifest.json``;
     :func:`fit_activity_models` trains the whole set from configurations.
 
@@ -54,7 +60,8 @@ particle filtering".  Three layers, each usable on its own:
         s = argmax_j [ max_i (log pi_i + log N(E[f_{t-2}]; i) + log A_ij) + log N(f_{t-1}; j) ]
 
     then one transition ``j' ~ A[s, :]`` and one emission
-    ``f_t ~ N(mu_j', Sigma_j')``.  ``omega'_t ~ N(omega'_{t-1}, P_omega)``.
+    ``f_t ~ N(mu_j', Sigma_j')``.  ``omega'_t ~ N(omega'_{t-1}, P_m)`` with ``P_m``
+    the omega' covariance of the particle's model (see :class:`ActivityModels`).
     ``E[f_{t-2}]`` comes from the estimates passed to :meth:`HMMDynamics.end_frame`
     (the last two are kept; before two frames exist, ``x0`` stands in).
 
@@ -73,7 +80,7 @@ particle filtering".  Three layers, each usable on its own:
     sequence even where a jogging state's Gaussian happens to cover it.  The
     chosen state does not transition and emits ``f' ~ N(f, alpha^(R-r) Sigma_{i*})``
     (its mean replaced by the current ``f``), while
-    ``omega' ~ N(omega', alpha^(R-r) P_omega)``.
+    ``omega' ~ N(omega', alpha^(R-r) P_m)``.
 
 Subject means
 -------------
@@ -590,6 +597,8 @@ class ActivityModels:
         Per-frame dispersion covariance of omega' (m^2, rad^2).
     P_full : (31, 31) ndarray
         Per-frame dispersion covariance of the whole configuration (plain APF).
+    P_omega_by_activity : dict of str -> (9, 9) ndarray, optional
+        Per-activity omega' covariance; activities without one use ``P_omega``.
     fps : float
         Frame rate the models were trained at, Hz.
     clips : dict of str -> list of str, optional
@@ -599,7 +608,7 @@ class ActivityModels:
     """
 
     def __init__(self, space: ActivitySpace, hmms: dict, P_omega, P_full, fps: float, clips: dict | None = None,
-                 meta: dict | None = None):
+                 meta: dict | None = None, P_omega_by_activity: dict | None = None):
         if not hmms:
             raise ValueError("ActivityModels needs at least one activity model")
         bad = [n for n in hmms if not _NAME_RE.match(str(n))]
@@ -617,6 +626,13 @@ class ActivityModels:
         if self.P_omega.shape != (N_OMEGA, N_OMEGA) or self.P_full.shape != (N_DOF, N_DOF):
             raise ValueError(f"P_omega must be ({N_OMEGA}, {N_OMEGA}) and P_full ({N_DOF}, {N_DOF}); "
                              f"got {self.P_omega.shape} and {self.P_full.shape}")
+        self.P_omega_by_activity = {}
+        for n, P in (P_omega_by_activity or {}).items():
+            P = np.asarray(P, float)
+            if n not in self.hmms or P.shape != (N_OMEGA, N_OMEGA):
+                raise ValueError(f"P_omega_by_activity[{n!r}]: need a known activity and shape "
+                                 f"({N_OMEGA}, {N_OMEGA}), got {P.shape}")
+            self.P_omega_by_activity[n] = P
         self.fps = float(fps)
         self.clips = {k: list(v) for k, v in (clips or {}).items()}
         self.meta = dict(meta or {})
@@ -625,6 +641,10 @@ class ActivityModels:
     def names(self) -> tuple[str, ...]:
         """Activity names; a particle label is an index into this tuple."""
         return tuple(self.hmms)
+
+    def omega_covariance(self, name: str) -> np.ndarray:
+        """The omega' dispersion covariance (9, 9) of activity ``name``."""
+        return self.P_omega_by_activity.get(name, self.P_omega)
 
     def score_per_frame(self, f, lengths=None) -> dict[str, float]:
         """Mean per-frame log-likelihood of features ``f`` (N, eta) under every model."""
@@ -667,7 +687,8 @@ class ActivityModels:
         d = Path(directory)
         d.mkdir(parents=True, exist_ok=True)
         self.space.save(d / "space.npz")
-        np.savez(d / "noise.npz", P_omega=self.P_omega, P_full=self.P_full)
+        np.savez(d / "noise.npz", P_omega=self.P_omega, P_full=self.P_full,
+                 **{f"P_omega__{n}": P for n, P in self.P_omega_by_activity.items()})
         for n, h in self.hmms.items():
             h.save(d / f"hmm_{n}.npz")
         (d / "manifest.json").write_text(json.dumps(self.manifest(), indent=1) + "\n")
@@ -686,9 +707,10 @@ class ActivityModels:
         space = ActivitySpace.load(d / man["space"])
         with np.load(d / man["noise"], allow_pickle=False) as z:
             P_omega, P_full = z["P_omega"].copy(), z["P_full"].copy()
+            by_activity = {k[len("P_omega__"):]: z[k].copy() for k in z.files if k.startswith("P_omega__")}
         hmms = {n: ActivityHMM.load(d / man["models"][n]["file"]) for n in man["activities"]}
         return cls(space, hmms, P_omega, P_full, fps=man["fps"], clips=man.get("clips", {}),
-                   meta=man.get("meta", {}))
+                   meta=man.get("meta", {}), P_omega_by_activity=by_activity)
 
 
 def fit_activity_models(configs_by_activity: dict, subjects_by_activity: dict, *, random_state, eta: int = 4,
@@ -743,10 +765,12 @@ def fit_activity_models(configs_by_activity: dict, subjects_by_activity: dict, *
         hmms[a] = ActivityHMM(n_states, random_state=int(seed), min_covar=min_covar, n_iter=n_iter,
                               tol=tol).fit(np.concatenate(F), [len(f) for f in F], callback=cb)
     P_omega = estimate_P([np.asarray(c, float)[:, OMEGA_INDEX] for c in all_configs])
+    P_by = {a: estimate_P([np.asarray(c, float)[:, OMEGA_INDEX] for c in cs]) for a, cs in configs_by_activity.items()}
     P_full = estimate_P([np.asarray(c, float) for c in all_configs])
     meta = {"random_state": int(random_state)} if not isinstance(random_state, np.random.Generator) else {}
     meta.update({"min_covar": float(min_covar), "max_iter": int(n_iter), "tol": float(tol)})
-    return ActivityModels(space, hmms, P_omega, P_full, fps=fps, clips=clip_names, meta=meta)
+    return ActivityModels(space, hmms, P_omega, P_full, fps=fps, clips=clip_names, meta=meta,
+                          P_omega_by_activity=P_by)
 
 
 # --------------------------------------------------------------------------- dispersion
@@ -806,8 +830,8 @@ class HMMDynamics:
         self.space = models.space
         self.model_names = models.names
         self.subject_mean = _as_vector(subject_mean, N_LIMB, "subject_mean")
-        self.P = models.P_omega
-        self._P_chol = np.linalg.cholesky(0.5 * (self.P + self.P.T))
+        self.P = np.stack([models.omega_covariance(n) for n in self.model_names])   # (M, 9, 9)
+        self._P_chol = np.linalg.cholesky(0.5 * (self.P + np.swapaxes(self.P, 1, 2)))
         self._log_pi, self._log_A, self._cum_A, self._banks = [], [], [], []
         for h in models.hmms.values():
             with np.errstate(divide="ignore"):
@@ -899,7 +923,9 @@ class HMMDynamics:
         else:
             scale = float(alpha) ** (R - r)
             f_new, labels_new = self._anneal(f, scale, rng)
-        omega_new = omega + math.sqrt(scale) * rng.standard_normal((n, N_OMEGA)) @ self._P_chol.T
+        # each particle's omega' noise comes from the model it now belongs to
+        noise = np.einsum("nij,nj->ni", self._P_chol[labels_new], rng.standard_normal((n, N_OMEGA)))
+        omega_new = omega + math.sqrt(scale) * noise
         return self.space.from_features(np.concatenate([omega_new, f_new], axis=1), self.subject_mean), labels_new
 
     def _predict(self, f: np.ndarray, rng: np.random.Generator):

@@ -64,7 +64,7 @@ proportions in Winter, *Biomechanics and Motor Control of Human Movement*.
 
 from __future__ import annotations
 
-from dataclasses import dataclass, field
+from dataclasses import dataclass
 
 import numpy as np
 
@@ -79,6 +79,7 @@ __all__ = [
     "RADIUS_RATIOS",
     "OMEGA_INDEX",
     "LIMB_INDEX",
+    "ANGLE_INDEX",
     "BodyModel",
     "Pose",
     "forward",
@@ -165,7 +166,7 @@ NON_ADJACENT = np.array(
 )
 
 
-@dataclass(frozen=True)
+@dataclass(frozen=True, eq=False)
 class BodyModel:
     """One subject's cone body.
 
@@ -195,7 +196,6 @@ class BodyModel:
     hinge: np.ndarray
     radii: np.ndarray
     name: str = ""
-    _hinge_R: tuple = field(init=False, repr=False, compare=False)
 
     def __post_init__(self):
         for key, shape in (("rest", (10, 3)), ("clavicle", (2, 3)), ("hip", (2, 3)),
@@ -204,8 +204,13 @@ class BodyModel:
             if a.shape != shape or not np.all(np.isfinite(a)):
                 raise ValueError(f"BodyModel.{key}: expected finite array of shape {shape}, got {a.shape}")
             object.__setattr__(self, key, a)
-        hinge = self.hinge / np.linalg.norm(self.hinge, axis=1, keepdims=True)
-        object.__setattr__(self, "hinge", hinge)
+        norm = np.linalg.norm(self.hinge, axis=1, keepdims=True)
+        if np.any(norm < 1e-9):
+            raise ValueError("BodyModel.hinge: axes must be non-zero")
+        if not np.allclose(norm, 1.0, rtol=0, atol=1e-12):  # leave unit axes bit-exact
+            object.__setattr__(self, "hinge", self.hinge / norm)
+        for key in ("rest", "clavicle", "hip", "hinge", "radii"):
+            getattr(self, key).flags.writeable = False
 
     @property
     def lengths(self) -> np.ndarray:
@@ -240,7 +245,7 @@ class BodyModel:
         return cls(**{k: (v if k == "name" else np.asarray(v, float)) for k, v in d.items()})
 
 
-@dataclass(frozen=True)
+@dataclass(frozen=True, eq=False)
 class Pose:
     """Result of forward kinematics for N configurations.
 

@@ -31,7 +31,7 @@ import numpy as np
 __all__ = ["Camera", "look_at", "project_all"]
 
 
-@dataclass(frozen=True)
+@dataclass(frozen=True, eq=False)
 class Camera:
     """One calibrated camera.
 
@@ -61,8 +61,13 @@ class Camera:
     def __post_init__(self):
         for key, shape in (("K", (3, 3)), ("dist", (5,)), ("R", (3, 3)), ("t", (3,))):
             a = np.asarray(getattr(self, key), dtype=float)
-            if key == "dist" and a.shape in ((4,), (8,), (12,), (14,)):
-                a = np.concatenate([a, np.zeros(max(0, 5 - a.size))])[:5] if a.size < 5 else a[:5]
+            if key == "dist" and a.shape == (4,):
+                a = np.append(a, 0.0)
+            elif key == "dist" and a.shape in ((8,), (12,), (14,)):
+                if np.any(a[5:] != 0):
+                    raise ValueError(f"camera {self.name!r}: only the distortion terms k1 k2 p1 p2 k3 are "
+                                     f"supported, got non-zero higher terms {a[5:].tolist()}")
+                a = a[:5]
             if a.shape != shape or not np.all(np.isfinite(a)):
                 raise ValueError(f"camera {self.name!r}: {key} must be a finite array of shape {shape}, got {np.shape(getattr(self, key))}")
             object.__setattr__(self, key, a)
@@ -74,6 +79,22 @@ class Camera:
             raise ValueError(f"camera {self.name!r}: image size must be positive, got {self.width} x {self.height}")
         object.__setattr__(self, "width", int(self.width))
         object.__setattr__(self, "height", int(self.height))
+        for key in ("K", "dist", "R", "t"):
+            getattr(self, key).flags.writeable = False
+
+    @property
+    def max_r2(self) -> float:
+        """Largest squared normalised radius ``x^2 + y^2`` that can be in view.
+
+        Twice that of the image corners under the pinhole model: beyond it the
+        distortion polynomial may fold points back into the image, so
+        :meth:`project` marks them out of view.
+        """
+        Kinv = np.linalg.inv(self.K)
+        corners = np.array([[-0.5, -0.5, 1], [self.width - 0.5, -0.5, 1],
+                            [-0.5, self.height - 0.5, 1], [self.width - 0.5, self.height - 0.5, 1]])
+        n = corners @ Kinv.T
+        return float(2.0 * np.max(n[:, 0] ** 2 + n[:, 1] ** 2))
 
     @property
     def centre(self) -> np.ndarray:
@@ -94,7 +115,8 @@ class Camera:
             Pixel coordinates (distorted), px.
         depth : (...,) ndarray
             ``Zc``, m; points with ``depth <= 0`` are behind the camera and
-            their ``uv`` is meaningless.
+            their ``uv`` is meaningless.  Points far outside the field of
+            view (beyond :attr:`max_r2`) get ``uv = NaN``.
         """
         Xc = X @ self.R.T + self.t
         z = Xc[..., 2]
@@ -112,7 +134,9 @@ class Camera:
         K = self.K
         u = K[0, 0] * xd + K[0, 1] * yd + K[0, 2]
         v = K[1, 1] * yd + K[1, 2]
-        return np.stack([u, v], axis=-1), z
+        uv = np.stack([u, v], axis=-1)
+        uv[(x * x + y * y) > self.max_r2] = np.nan
+        return uv, z
 
     def to_dict(self) -> dict:
         return {"name": self.name, "width": self.width, "height": self.height,

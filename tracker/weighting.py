@@ -130,6 +130,7 @@ class Evidence:
         self.K = np.stack([c.K for c in cameras])
         self.dist = np.stack([c.dist for c in cameras])
         self.centres = np.stack([c.centre for c in cameras])
+        self.max_r2 = np.array([c.max_r2 for c in cameras])
 
     def project(self, X: np.ndarray):
         """Project per-camera points ``X`` (C, ..., 3) m -> flat pixel index and in-view mask (C, ...).
@@ -145,6 +146,7 @@ class Evidence:
         x, y = Xc[..., 0] / zs, Xc[..., 1] / zs
         k1, k2, p1, p2, k3 = (self.dist[:, i, None] for i in range(5))
         r2 = x * x + y * y
+        fold = r2 > self.max_r2[:, None]
         radial = 1.0 + r2 * (k1 + r2 * (k2 + r2 * k3))
         xd = x * radial + 2 * p1 * x * y + p2 * (r2 + 2 * x * x)
         yd = y * radial + p1 * (r2 + 2 * y * y) + 2 * p2 * x * y
@@ -153,7 +155,7 @@ class Evidence:
         v = K[:, 1, 1, None] * yd + K[:, 1, 2, None]
         ui = np.rint(u).astype(np.int64)
         vi = np.rint(v).astype(np.int64)
-        ok = (z > 1e-6) & (ui >= 0) & (ui < W) & (vi >= 0) & (vi < H)
+        ok = (z > 1e-6) & ~fold & (ui >= 0) & (ui < W) & (vi >= 0) & (vi < H)
         idx = np.where(ok, (np.arange(C)[:, None] * H + vi) * W + ui, 0)
         return idx.reshape(sh[:-1]), ok.reshape(sh[:-1])
 
@@ -206,7 +208,7 @@ def errors(model: B.BodyModel, x: np.ndarray, evidence: Evidence,
     C, H, W = evidence.shape
     out_edge, out_sil = np.empty((N, C)), np.empty((N, C))
     _kernel(np.ascontiguousarray(pose.start), np.ascontiguousarray(pose.end), model.radii,
-            evidence.centres, evidence.R, evidence.t, evidence.K, evidence.dist,
+            evidence.centres, evidence.R, evidence.t, evidence.K, evidence.dist, evidence.max_r2,
             pattern.edge_s, pattern.sil_s, pattern.sil_u,
             evidence.edge, evidence.sil, COST_LUT, H, W, out_edge, out_sil)
     return out_edge, out_sil
@@ -247,7 +249,7 @@ except ImportError:  # pragma: no cover - numba is a declared dependency
     _nb = None
 
 
-def _kernel_impl(start, end, radii, centres, R, t, K, dist, edge_s, sil_s, sil_u,
+def _kernel_impl(start, end, radii, centres, R, t, K, dist, max_r2, edge_s, sil_s, sil_u,
                  edge_map, sil_map, lut, H, W, out_edge, out_sil):
     N, S = start.shape[0], start.shape[1]
     C = R.shape[0]
@@ -300,6 +302,8 @@ def _kernel_impl(start, end, radii, centres, R, t, K, dist, edge_s, sil_s, sil_u
                             x = xc / zc
                             y = yc / zc
                             r2 = x * x + y * y
+                            if r2 > max_r2[c]:
+                                continue
                             radial = 1.0 + r2 * (dist[c, 0] + r2 * (dist[c, 1] + r2 * dist[c, 4]))
                             xd = x * radial + 2.0 * dist[c, 2] * x * y + dist[c, 3] * (r2 + 2.0 * x * x)
                             yd = y * radial + dist[c, 2] * (r2 + 2.0 * y * y) + 2.0 * dist[c, 3] * x * y
