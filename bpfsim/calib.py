@@ -61,12 +61,12 @@ from __future__ import annotations
 
 import json
 import math
-import os
-import tempfile
 from pathlib import Path
 from typing import Iterable, Sequence
 
 import numpy as np
+
+from bpfsim.fileio import write_text_atomic
 
 from tracker.camera import Camera
 
@@ -254,25 +254,6 @@ def load_calibration(path) -> list[Camera]:
     return calibration_from_dict(data, source=path)
 
 
-def _atomic_write_text(path: Path, text: str) -> None:
-    """Write ``text`` to a temporary file beside ``path`` and move it into place."""
-    path = Path(path)
-    fd, tmp = tempfile.mkstemp(dir=path.parent if str(path.parent) else ".",
-                               prefix=f".{path.name}.", suffix=".tmp")
-    try:
-        with os.fdopen(fd, "w", encoding="utf-8") as f:
-            f.write(text)
-            f.flush()
-            os.fsync(f.fileno())
-        os.replace(tmp, path)
-    except BaseException:
-        try:
-            os.unlink(tmp)
-        except FileNotFoundError:
-            pass
-        raise
-
-
 def save_calibration(cameras: Iterable[Camera], path) -> None:
     """Write ``cameras`` to a calibration file, atomically.
 
@@ -285,7 +266,7 @@ def save_calibration(cameras: Iterable[Camera], path) -> None:
         only once the new one is completely written.
     """
     data = calibration_to_dict(list(cameras))
-    _atomic_write_text(Path(path), json.dumps(data, indent=2) + "\n")
+    write_text_atomic(Path(path), json.dumps(data, indent=2) + "\n")
 
 
 # ---------------------------------------------------------------------------

@@ -104,6 +104,8 @@ from pathlib import Path
 
 import numpy as np
 
+from bpfsim.fileio import write_text_atomic
+
 __all__ = ["RunSpec", "ModelsSpec", "FiguresSpec", "Experiment", "ExperimentResult", "load_experiment",
            "parse_experiment", "run_experiment", "ensure_sequence", "ensure_models", "pca_floor",
            "results_rows", "results_markdown", "results_csv", "write_text_atomic", "run_file", "json_safe",
@@ -358,20 +360,6 @@ def parse_experiment(text: str, path, output: Path | None = None) -> Experiment:
 
 
 # ------------------------------------------------------------------- helpers
-def write_text_atomic(path, text: str) -> Path:
-    """Write ``text`` to ``path`` via a temporary file in the same folder and ``os.replace``."""
-    path = Path(path)
-    path.parent.mkdir(parents=True, exist_ok=True)
-    tmp = path.with_name(f".{path.name}.{os.getpid()}.tmp")
-    try:
-        tmp.write_text(text)
-        os.replace(tmp, path)
-    finally:
-        if tmp.exists():
-            tmp.unlink()
-    return path
-
-
 def _say(progress: bool, msg: str) -> None:
     if progress:
         print(msg, file=sys.stderr, flush=True)

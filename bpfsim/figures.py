@@ -43,6 +43,8 @@ from pathlib import Path
 
 import numpy as np
 
+from bpfsim.fileio import atomic_open
+
 __all__ = ["error_figure", "share_figure", "overlay_figure", "compare_figure", "run_figures",
            "run_label", "label_spans", "find_sequence", "save_figure"]
 
@@ -63,13 +65,8 @@ def save_figure(fig, path, dpi: int = 110) -> Path:
     path = Path(path)
     path.parent.mkdir(parents=True, exist_ok=True)
     FigureCanvasAgg(fig)
-    tmp = path.with_name(f".{path.name}.{os.getpid()}.tmp")
-    try:
-        fig.savefig(tmp, format="png", dpi=dpi)
-        os.replace(tmp, path)
-    finally:
-        if tmp.exists():
-            tmp.unlink()
+    with atomic_open(path, "wb") as f:
+        fig.savefig(f, format="png", dpi=dpi)
     return path
 
 

@@ -105,11 +105,9 @@ def load_baseline(path: Path = BASELINE) -> dict:
 
 
 def write_baseline(results: dict, path: Path = BASELINE) -> None:
-    import os
+    from bpfsim.fileio import write_text_atomic
 
     data = {"scene": str(SCENE.relative_to(ROOT)), "tolerance": TOLERANCE,
             "runs": {k: {kk: (round(v, 3) if isinstance(v, float) else v) for kk, v in r.items()}
                      for k, r in results.items()}}
-    tmp = Path(path).with_suffix(".json.partial")
-    tmp.write_text(json.dumps(data, indent=2) + "\n")
-    os.replace(tmp, path)
+    write_text_atomic(path, json.dumps(data, indent=2) + "\n")

@@ -29,5 +29,6 @@ __all__ = [
     "read_amc", "load_clip", "CMU_FPS",
     "read_bvh", "write_bvh",
     "find_jumps", "first_clean_frame", "joint_speeds",
+    "SplicedClip", "splice",
 ]
 from .splice import SplicedClip, splice  # noqa: E402  (bpfsim.mocap.splice)

@@ -23,12 +23,12 @@ those from :func:`~bpfsim.mocap.amc.read_amc`).
 
 from __future__ import annotations
 
-import os
-import tempfile
 import warnings
 from pathlib import Path
 
 import numpy as np
+
+from bpfsim.fileio import atomic_open
 from scipy.spatial.transform import Rotation
 
 from .amc import _subject
@@ -264,16 +264,6 @@ def write_bvh(clip: Clip, path, length_scale: float = 0.01) -> None:
     out += ["MOTION", f"Frames: {F}", f"Frame Time: {1.0 / clip.fps:.10g}"]
     data = np.round(np.concatenate(cols, axis=1), 6) + 0.0  # + 0.0: no "-0.000000"
 
-    fd, tmp = tempfile.mkstemp(prefix=f".{path.name}.", suffix=".tmp", dir=path.parent)
-    try:
-        with os.fdopen(fd, "w", newline="\n") as fh:
-            fh.write("\n".join(out) + "\n")
-            np.savetxt(fh, data, fmt="%.6f", delimiter=" ")
-        os.chmod(tmp, 0o644)
-        os.replace(tmp, path)
-    except BaseException:
-        try:
-            os.unlink(tmp)
-        except FileNotFoundError:
-            pass
-        raise
+    with atomic_open(path, "w", newline="\n") as fh:
+        fh.write("\n".join(out) + "\n")
+        np.savetxt(fh, data, fmt="%.6f", delimiter=" ")

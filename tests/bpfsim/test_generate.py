@@ -10,7 +10,7 @@ import numpy as np
 import pytest
 
 from bpfsim.evidence import silhouette_and_edges
-from bpfsim.generate import GenerateStats, generate, prepare
+from bpfsim.generate import GenerateStats, generate
 from bpfsim.render import FakeRenderer, Renderer
 from bpfsim.render.pyrender_backend import osmesa_library_available
 from bpfsim.scene import build_cameras, build_motion, load_scene

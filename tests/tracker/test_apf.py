@@ -6,7 +6,6 @@ import pytest
 from bpfsim.runlog import read_run
 from bpfsim.commands.track import run_tracking
 from bpfsim.tracking import RunConfig, track_sequence
-from tracker.annealing import survival_rate
 from tracker.apf import AnnealedPF
 from tracker.dynamics import GaussianDynamics
 

@@ -3,7 +3,6 @@
 import numpy as np
 import pytest
 
-from tracker import body as B
 from tracker.weighting import Evidence, errors, errors_numpy, log_weights
 
 pytestmark = pytest.mark.osmesa

@@ -1,0 +1,55 @@
+"""Writing files so that a reader never sees half of one.
+
+Every output of the harness (calibrations, BVH, contact sheets, figures,
+tables, baselines) is written to a temporary file in the destination folder
+and moved into place with :func:`os.replace` only when complete; on any error
+the temporary file is removed and the destination is left as it was.
+"""
+
+from __future__ import annotations
+
+import os
+import tempfile
+from contextlib import contextmanager
+from pathlib import Path
+
+__all__ = ["atomic_open", "write_text_atomic", "write_bytes_atomic"]
+
+
+@contextmanager
+def atomic_open(path, mode: str = "w", **kwargs):
+    """``open()`` a temporary file beside ``path``; it becomes ``path`` when the block ends cleanly.
+
+    ``mode`` is ``"w"`` or ``"wb"``; other keyword arguments go to :func:`open`
+    (e.g. ``encoding``, ``newline``).  The folder is created if needed.
+    """
+    path = Path(path)
+    path.parent.mkdir(parents=True, exist_ok=True)
+    fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=f".{path.name}.", suffix=".tmp")
+    try:
+        with os.fdopen(fd, mode, **kwargs) as f:
+            yield f
+            f.flush()
+            os.fsync(f.fileno())
+        os.chmod(tmp, 0o644)
+        os.replace(tmp, path)
+    except BaseException:
+        try:
+            os.unlink(tmp)
+        except FileNotFoundError:
+            pass
+        raise
+
+
+def write_text_atomic(path, text: str) -> Path:
+    """Write ``text`` (UTF-8) to ``path`` atomically; returns the path."""
+    with atomic_open(path, "w", encoding="utf-8") as f:
+        f.write(text)
+    return Path(path)
+
+
+def write_bytes_atomic(path, data: bytes) -> Path:
+    """Write ``data`` to ``path`` atomically; returns the path."""
+    with atomic_open(path, "wb") as f:
+        f.write(data)
+    return Path(path)
