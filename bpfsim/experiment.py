@@ -499,7 +499,7 @@ def pca_floor(sequence, models, frames: int | None = None) -> float:
         Only the first ``frames`` frames.
     """
     from bpfsim.tracking import sequence_clips
-    from bpfsim.training import held_out_subject_mean
+    from bpfsim.training import tracked_subject_mean
     from tracker.activity import ActivityModels
     from tracker.body import joint_centres
 
@@ -510,7 +510,7 @@ def pca_floor(sequence, models, frames: int | None = None) -> float:
         raise ValueError(f"{sequence.path}: the sequence names no MoCap clips, so the subject's mean pose "
                          "for the PCA floor cannot be found")
     space = models.space
-    mean = held_out_subject_mean(space, clips)
+    mean = tracked_subject_mean(models, clips)
     n = sequence.n_frames if frames is None else min(frames, sequence.n_frames)
     x = np.asarray(sequence.gt_config[:n], float)
     x_rec = space.from_features(space.to_features(x, mean), mean)

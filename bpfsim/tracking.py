@@ -168,7 +168,7 @@ def _dynamics(config: RunConfig, sequence, training_P):
         from tracker.dynamics import GaussianDynamics
 
         return GaussianDynamics(training_P)
-    from bpfsim.training import held_out_subject_mean
+    from bpfsim.training import tracked_subject_mean
     from tracker.activity import ActivityModels, HMMDynamics
 
     models = ActivityModels.load(config.models)
@@ -177,7 +177,7 @@ def _dynamics(config: RunConfig, sequence, training_P):
     if not clips:
         raise ValueError(f"{sequence.path}: the sequence names no MoCap clips, so the subject's "
                          "mean pose for the activity space cannot be found")
-    mean = held_out_subject_mean(models.space, clips)
+    mean = tracked_subject_mean(models, clips)
     return HMMDynamics.from_models(models, subject_mean=mean)
 
 

@@ -48,6 +48,7 @@ __all__ = [
     "train_activity_models",
     "subject_clips",
     "held_out_subject_mean",
+    "tracked_subject_mean",
     "default_dispersion",
 ]
 
@@ -222,6 +223,16 @@ def held_out_subject_mean(space, tracked_clips, scenes_dir=DEFAULT_SCENES, activ
         raise FileNotFoundError(f"no other {'/'.join(activities)} clips of subject {subject} in {scenes_dir} "
                                 f"to take its mean from (tracked clips {names})")
     return space.subject_mean([clip_configurations(load_training_clip(p, fps)) for p in paths])
+
+
+def tracked_subject_mean(models, tracked_clips, scenes_dir=DEFAULT_SCENES) -> np.ndarray:
+    """:func:`held_out_subject_mean` over the activities ``models`` were trained on.
+
+    The tracked subject's mean must be taken like the training subjects' means
+    were: over the same activities (walking-only models: walking clips only).
+    """
+    acts = tuple(a for a in models.names if a in CMU_ACTIVITIES) or ("walk", "jog")
+    return held_out_subject_mean(models.space, tracked_clips, scenes_dir, activities=acts)
 
 
 def default_dispersion(models_dir=None, scenes_dir=DEFAULT_SCENES, fps: float = TRAIN_FPS) -> np.ndarray:
