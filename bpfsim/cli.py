@@ -31,6 +31,19 @@ class UserError(Exception):
     """An error caused by the user's input; printed without a traceback."""
 
 
+def int_at_least(low: int, what: str = "an integer"):
+    """An argparse ``type`` accepting integers ``>= low``, with a readable error."""
+    def parse(text: str) -> int:
+        try:
+            v = int(text)
+        except ValueError:
+            raise argparse.ArgumentTypeError(f"expected {what} >= {low}, got {text!r}") from None
+        if v < low:
+            raise argparse.ArgumentTypeError(f"expected {what} >= {low}, got {v}")
+        return v
+    return parse
+
+
 def build_parser() -> argparse.ArgumentParser:
     parser = argparse.ArgumentParser(prog="bpfsim", description=__doc__.splitlines()[0])
     sub = parser.add_subparsers(dest="command", required=True)

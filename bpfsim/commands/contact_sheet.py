@@ -9,18 +9,12 @@ camera convention is broken somewhere.
 
 from __future__ import annotations
 
-import argparse
 from pathlib import Path
 
+from bpfsim.cli import int_at_least
 
-def _frame_index(text: str) -> int:
-    try:
-        v = int(text)
-    except ValueError:
-        raise argparse.ArgumentTypeError(f"expected a frame index (integer >= 0), got {text!r}") from None
-    if v < 0:
-        raise argparse.ArgumentTypeError(f"expected a frame index (integer >= 0), got {v}")
-    return v
+
+_frame_index = int_at_least(0, "a frame index")
 
 
 def add_parser(sub) -> None:
