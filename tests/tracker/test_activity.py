@@ -166,10 +166,11 @@ def _logN_all(f, means, covars):
     return -0.5 * (d * np.log(2 * np.pi) + np.linalg.slogdet(covars)[1] + np.einsum("ki,ki->k", diff, sol))
 
 
-def _reference_disperse(models, mu, x_prev2, x, r, R, alpha, rng):
-    """Slow per-particle reference implementation of the paper's rules (independent code)."""
+def _reference_disperse(models, mu, x_prev2, x_prev1, x, r, R, alpha, rng):
+    """Slow per-particle reference implementation of the rules (independent code)."""
     space, hmms = models.space, list(models.hmms.values())
     f_prev2 = space.to_features(x_prev2[None], mu)[0, 9:]
+    f_prev1 = space.to_features(x_prev1[None], mu)[0, 9:]
     out_x, out_lab = np.empty_like(x), np.empty(len(x), int)
     s = alpha ** (R - r)
     for b in range(len(x)):
@@ -185,13 +186,18 @@ def _reference_disperse(models, mu, x_prev2, x, r, R, alpha, rng):
             nxt = rng.choice(h.n_states, p=h.transmat_[state])
             f_new = rng.multivariate_normal(h.means_[nxt], h.covars_[nxt])
         else:
-            ll = [_logN_all(f, h.means_, h.covars_) for h in hmms]
+            ll = []
+            for h in hmms:   # two-step path {E[f_{t-1}], f}
+                with np.errstate(divide="ignore"):
+                    delta = np.log(h.startprob_) + _logN_all(f_prev1, h.means_, h.covars_)
+                    ll.append(np.max(delta[:, None] + np.log(h.transmat_), axis=0)
+                              + _logN_all(f, h.means_, h.covars_))
             states = [int(np.argmax(v)) for v in ll]
             best = np.array([v[k] for v, k in zip(ll, states)])
             p = np.exp(best - best.max())
             m = rng.choice(len(hmms), p=p / p.sum())
             f_new = rng.multivariate_normal(f, s * hmms[m].covars_[states[m]])
-        omega_new = rng.multivariate_normal(omega, s * models.P_omega)
+        omega_new = rng.multivariate_normal(omega, s * models.omega_covariance(models.names[m]))
         out_x[b] = space.from_features(np.r_[omega_new, f_new][None], mu)[0]
         out_lab[b] = m
     return out_x, out_lab
@@ -203,13 +209,17 @@ def test_vectorised_and_per_particle_synthesis_agree(models, r):
     mu = mean16(space, "16_15")
     gt = configs("16_15")
     n = 5000
-    x = gt[np.arange(n) % 40 + 10]                  # a spread of poses, 40 frames
+    jog = configs("16_35")
+    # a spread of poses: 40 walking frames and, in every fourth particle, jogging ones,
+    # so that the model allocation of the annealing layers is exercised both ways
+    x = gt[np.arange(n) % 40 + 10]
+    x[::4] = jog[np.arange(n)[::4] % 40 + 10]
     x_prev2 = gt[8]
     dyn = HMMDynamics(models, mu)
     dyn.reset(x_prev2)
     dyn.end_frame(gt[9])                            # E[x_{t-2}] = gt[8], E[x_{t-1}] = gt[9]
     xv, lv = dyn.disperse(x, np.zeros(n, int), r, 5, 0.5, np.random.default_rng(10))
-    xr, lr = _reference_disperse(models, mu, x_prev2, x, r, 5, 0.5, np.random.default_rng(11))
+    xr, lr = _reference_disperse(models, mu, x_prev2, gt[9], x, r, 5, 0.5, np.random.default_rng(11))
     zv, zr = space.to_features(xv, mu), space.to_features(xr, mu)
     for k in range(zv.shape[1]):
         assert stats.ks_2samp(zv[:, k], zr[:, k]).pvalue > 1e-3, f"dimension {k}"
