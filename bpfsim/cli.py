@@ -13,7 +13,7 @@ import argparse
 import importlib
 import sys
 
-#: sub-command name -> module under bpfsim.commands
+#: sub-command name -> module under bpfsim.commands (each registers its own name)
 COMMANDS = {
     "mocap": "mocap",
     "generate": "generate",
@@ -45,16 +45,13 @@ def int_at_least(low: int, what: str = "an integer"):
 
 
 def build_parser() -> argparse.ArgumentParser:
-    parser = argparse.ArgumentParser(prog="bpfsim", description=__doc__.splitlines()[0])
+    parser = argparse.ArgumentParser(
+        prog="bpfsim",
+        description="Synthetic multi-camera harness for the bpf tracker: MoCap clips -> rendered "
+                    "sequences -> tracking runs -> summaries, figures and regression checks.")
     sub = parser.add_subparsers(dest="command", required=True)
-    for name, module in COMMANDS.items():
-        try:
-            mod = importlib.import_module(f"bpfsim.commands.{module}")
-        except ModuleNotFoundError as exc:
-            if exc.name != f"bpfsim.commands.{module}":
-                raise
-            continue  # command not built yet
-        mod.add_parser(sub)
+    for module in COMMANDS.values():
+        importlib.import_module(f"bpfsim.commands.{module}").add_parser(sub)
     return parser
 
 
