@@ -43,6 +43,8 @@ from typing import Sequence
 import cv2
 import numpy as np
 
+from bpfsim.tables import dataclass_from_table
+
 from tracker.body import JOINTS
 from tracker.camera import Camera
 
@@ -571,18 +573,7 @@ class Degradations:
     @classmethod
     def from_dict(cls, d, source: str = "degradations") -> "Degradations":
         """Build from a scene file's table; missing keys are off, unknown keys an error naming ``source``."""
-        if not isinstance(d, dict):
-            raise ValueError(f"{source}: expected a table of degradations, got {type(d).__name__}")
-        names = [f.name for f in fields(cls)]
-        unknown = sorted(set(d) - set(names))
-        if unknown:
-            raise ValueError(f"{source}.{unknown[0]}: unknown key (degradations: {', '.join(names)})")
-        try:
-            return cls(**d)
-        except ValueError as exc:
-            msg = str(exc)
-            raise ValueError(f"{source}{msg[len('degradations'):]}" if msg.startswith("degradations")
-                             else f"{source}: {msg}") from None
+        return dataclass_from_table(cls, d, source, "degradations", "degradations")
 
 
 def apply_degradations(frame: dict, cameras: Sequence[Camera], joints: np.ndarray, deg: Degradations,

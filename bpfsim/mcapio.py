@@ -41,14 +41,15 @@ class McapOut:
         Bytes per chunk; smaller chunks lose less of a killed streaming run.
     """
 
-    def __init__(self, path, atomic: bool = True, chunk_size: int = 1 << 20, profile: str = ""):
+    def __init__(self, path, atomic: bool = True, chunk_size: int = 1 << 20, profile: str = "",
+                 compression: CompressionType = CompressionType.ZSTD, library: str = "bpf"):
         self.path = Path(path)
         self.atomic = atomic
         self.tmp = self.path.with_name(f".{self.path.name}.partial") if atomic else self.path
         self.path.parent.mkdir(parents=True, exist_ok=True)
         self._f = open(self.tmp, "wb")
-        self._w = Writer(self._f, chunk_size=chunk_size, compression=CompressionType.ZSTD)
-        self._w.start(profile=profile, library="bpf")
+        self._w = Writer(self._f, chunk_size=chunk_size, compression=compression)
+        self._w.start(profile=profile, library=library)
         self._schemas: dict = {}
         self._closed = False
 
@@ -70,13 +71,16 @@ class McapOut:
         return self._w.register_channel(topic=topic, message_encoding="protobuf",
                                         schema_id=self._schemas[name])
 
-    def write_json(self, channel: int, t_ns: int, obj) -> None:
-        self._w.add_message(channel_id=channel, log_time=t_ns, publish_time=t_ns,
-                            data=json.dumps(obj, separators=(",", ":")).encode())
+    def write(self, channel: int, t_ns: int, data: bytes, sequence: int = 0) -> None:
+        """One already-encoded message at log time ``t_ns``."""
+        self._w.add_message(channel_id=channel, log_time=t_ns, publish_time=t_ns, data=data,
+                            sequence=sequence)
 
-    def write_proto(self, channel: int, t_ns: int, msg) -> None:
-        self._w.add_message(channel_id=channel, log_time=t_ns, publish_time=t_ns,
-                            data=msg.SerializeToString())
+    def write_json(self, channel: int, t_ns: int, obj, sequence: int = 0) -> None:
+        self.write(channel, t_ns, json.dumps(obj, separators=(",", ":"), allow_nan=False).encode(), sequence)
+
+    def write_proto(self, channel: int, t_ns: int, msg, sequence: int = 0) -> None:
+        self.write(channel, t_ns, msg.SerializeToString(), sequence)
 
     def metadata(self, name: str, values: dict) -> None:
         """A metadata record; values are JSON-encoded into MCAP's string map."""
@@ -89,8 +93,14 @@ class McapOut:
         """Finish the file (summary, index) and, if atomic, give it its final name."""
         if self._closed:
             return
-        self._w.finish()
-        self._f.close()
+        try:
+            self._w.finish()
+            self._f.flush()
+            os.fsync(self._f.fileno())
+            self._f.close()
+        except BaseException:
+            self.abort()
+            raise
         self._closed = True
         if self.atomic:
             os.replace(self.tmp, self.path)

@@ -36,10 +36,11 @@ scene's ``rig`` table key by key).
 from __future__ import annotations
 
 import math
-from dataclasses import asdict, dataclass, fields
+from dataclasses import asdict, dataclass
 
 import numpy as np
 
+from bpfsim.tables import dataclass_from_table
 from tracker.camera import Camera, look_at
 
 __all__ = ["HUMANEVA_FPS", "RigSpec", "rig_from_spec", "humaneva_rig", "check_rig", "coverage"]
@@ -143,17 +144,7 @@ class RigSpec:
 
         Missing keys take the defaults above; unknown keys are an error.
         """
-        if not isinstance(d, dict):
-            raise ValueError(f"{source}: expected a table of rig settings, got {type(d).__name__}")
-        names = [f.name for f in fields(cls)]
-        unknown = sorted(set(d) - set(names))
-        if unknown:
-            raise ValueError(f"{source}.{unknown[0]}: unknown key (rig keys: {', '.join(names)})")
-        try:
-            return cls(**d)
-        except ValueError as exc:
-            msg = str(exc)
-            raise ValueError(f"{source}{msg[3:]}" if msg.startswith("rig") else f"{source}: {msg}") from None
+        return dataclass_from_table(cls, d, source, "rig keys", "rig")
 
 
 def rig_from_spec(spec: RigSpec | dict | None = None, **overrides) -> list[Camera]:

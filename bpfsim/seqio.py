@@ -200,9 +200,9 @@ class SequenceWriter:
     """
 
     def __init__(self, path, *, scene_toml: str, scene: dict, body, cameras: Seq, fps: float):
-        from mcap.well_known import MessageEncoding, SchemaEncoding
-        from mcap.writer import CompressionType, Writer
-        from mcap_protobuf.schema import build_file_descriptor_set
+        from mcap.writer import CompressionType
+
+        from bpfsim.mcapio import McapOut
 
         self.path = Path(path)
         cameras = list(cameras)
@@ -218,33 +218,22 @@ class SequenceWriter:
         self.n_frames = 0
         self._labels: list[str] = []
         self._scene_toml, self._scene, self._body = scene_toml, scene, body
-        self.tmp = self.path.with_name(f".{self.path.name}.partial")
-        self._file = open(self.tmp, "wb")
+        # PNG payloads do not compress further: no chunk compression
+        self._out = McapOut(self.path, atomic=True, chunk_size=4 * 1024 * 1024,
+                            compression=CompressionType.NONE, library=SOFTWARE)
+        self.tmp = self._out.tmp
         self._done = False
         try:
-            self._w = Writer(self._file, compression=CompressionType.NONE, chunk_size=4 * 1024 * 1024)
-            self._w.start(profile="", library=SOFTWARE)
             CameraCalibration, CompressedImage, FrameTransform, FrameTransforms = _foxglove()
             self._CompressedImage = CompressedImage
-
-            def proto_schema(cls) -> int:
-                return self._w.register_schema(name=cls.DESCRIPTOR.full_name, encoding=SchemaEncoding.Protobuf,
-                                               data=build_file_descriptor_set(cls).SerializeToString())
-
-            s_cal, s_img, s_tfs = proto_schema(CameraCalibration), proto_schema(CompressedImage), \
-                proto_schema(FrameTransforms)
             self._ch: dict[str, int] = {}
             for i in range(len(cameras)):
-                self._ch[f"/cam{i}/calibration"] = self._w.register_channel(
-                    f"/cam{i}/calibration", MessageEncoding.Protobuf, s_cal)
+                self._ch[f"/cam{i}/calibration"] = self._out.proto_channel(f"/cam{i}/calibration", CameraCalibration)
                 for kind in IMAGE_KINDS:
-                    self._ch[f"/cam{i}/{kind}"] = self._w.register_channel(
-                        f"/cam{i}/{kind}", MessageEncoding.Protobuf, s_img)
-            self._ch["/tf"] = self._w.register_channel("/tf", MessageEncoding.Protobuf, s_tfs)
+                    self._ch[f"/cam{i}/{kind}"] = self._out.proto_channel(f"/cam{i}/{kind}", CompressedImage)
+            self._ch["/tf"] = self._out.proto_channel("/tf", FrameTransforms)
             for topic, (name, schema) in _JSON_SCHEMAS.items():
-                sid = self._w.register_schema(name=name, encoding=SchemaEncoding.JSONSchema,
-                                              data=json.dumps(schema).encode())
-                self._ch[topic] = self._w.register_channel(topic, MessageEncoding.JSON, sid)
+                self._ch[topic] = self._out.json_channel(topic, name, schema)
 
             # static messages at t = 0
             tfs = FrameTransforms()
@@ -255,7 +244,7 @@ class SequenceWriter:
                                         height=cam.height, distortion_model="plumb_bob",
                                         D=[float(v) for v in cam.dist], K=K.ravel().tolist(),
                                         R=np.eye(3).ravel().tolist(), P=P.ravel().tolist())
-                self._add(f"/cam{i}/calibration", msg.SerializeToString(), 0, 0)
+                self._out.write_proto(self._ch[f"/cam{i}/calibration"], 0, msg)
                 tf = tfs.transforms.add()
                 tf.timestamp.CopyFrom(_timestamp(0))
                 tf.parent_frame_id, tf.child_frame_id = "world", f"cam{i}"
@@ -263,16 +252,12 @@ class SequenceWriter:
                 tf.translation.x, tf.translation.y, tf.translation.z = (float(v) for v in c)
                 qx, qy, qz, qw = _quat_xyzw(cam.R.T)  # camera axes in the world
                 tf.rotation.x, tf.rotation.y, tf.rotation.z, tf.rotation.w = qx, qy, qz, qw
-            self._add("/tf", tfs.SerializeToString(), 0, 0)
+            self._out.write_proto(self._ch["/tf"], 0, tfs)
         except BaseException:
             self.abort()
             raise
 
     # ------------------------------------------------------------------ writing
-    def _add(self, topic: str, data: bytes, t_ns: int, seq: int) -> None:
-        self._w.add_message(channel_id=self._ch[topic], log_time=t_ns, data=data, publish_time=t_ns,
-                            sequence=seq)
-
     def write_frame(self, index: int, frame: EncodedFrame, config: np.ndarray, joints: np.ndarray,
                     activity: str) -> None:
         """Append frame ``index`` (must be the number of frames written so far).
@@ -304,14 +289,15 @@ class SequenceWriter:
                              f"got {config.shape}, {joints.shape}")
         t = _time_ns(index, self.fps)
         ts = _timestamp(t)
+        out, ch = self._out, self._ch
         for i in range(C):
             for kind in IMAGE_KINDS:
                 msg = self._CompressedImage(timestamp=ts, frame_id=f"cam{i}", data=getattr(frame, kind)[i],
                                             format="png")
-                self._add(f"/cam{i}/{kind}", msg.SerializeToString(), t, index)
-        self._add("/gt/config", _dumps({"frame": index, "x": config.tolist()}).encode(), t, index)
-        self._add("/gt/joints", _dumps({"frame": index, "joints": joints.tolist()}).encode(), t, index)
-        self._add("/gt/activity", _dumps({"frame": index, "label": str(activity)}).encode(), t, index)
+                out.write_proto(ch[f"/cam{i}/{kind}"], t, msg, index)
+        out.write_json(ch["/gt/config"], t, {"frame": index, "x": config.tolist()}, index)
+        out.write_json(ch["/gt/joints"], t, {"frame": index, "joints": joints.tolist()}, index)
+        out.write_json(ch["/gt/activity"], t, {"frame": index, "label": str(activity)}, index)
         self._labels.append(str(activity))
         self.n_frames += 1
 
@@ -319,38 +305,27 @@ class SequenceWriter:
         """Write the metadata and the MCAP footer, then move the file to its final name."""
         if self._done:
             return self.path
-        try:
-            from tracker.body import JOINTS
+        from tracker.body import JOINTS
 
-            self._w.add_metadata("scene", {"toml": self._scene_toml, "json": _dumps(self._scene)})
-            self._w.add_metadata("body_model", {"json": _dumps(self._body.to_dict())})
-            self._w.add_metadata("cameras", {"json": _dumps([c.to_dict() for c in self.cameras])})
-            self._w.add_metadata("sequence", {
+        self._done = True
+        try:
+            self._out.metadata("scene", {"toml": self._scene_toml, "json": _dumps(self._scene)})
+            self._out.metadata("body_model", {"json": _dumps(self._body.to_dict())})
+            self._out.metadata("cameras", {"json": _dumps([c.to_dict() for c in self.cameras])})
+            self._out.metadata("sequence", {
                 "fps": repr(self.fps), "frame_count": str(self.n_frames), "labels": _dumps(self._labels),
                 "joints": _dumps(list(JOINTS)), "cameras": _dumps([c.name for c in self.cameras]),
                 "width": str(self.width), "height": str(self.height), "software": SOFTWARE})
-            self._w.finish()
-            self._file.flush()
-            os.fsync(self._file.fileno())
-            self._file.close()
-            os.replace(self.tmp, self.path)
-            self._done = True
         except BaseException:
-            self.abort()
+            self._out.abort()
             raise
+        self._out.close()
         return self.path
 
     def abort(self) -> None:
         """Stop writing and delete the partial file (no output appears)."""
         self._done = True
-        try:
-            self._file.close()
-        except Exception:  # pragma: no cover - close after a failed write
-            pass
-        try:
-            os.unlink(self.tmp)
-        except FileNotFoundError:
-            pass
+        self._out.abort()
 
     def __enter__(self) -> "SequenceWriter":
         return self

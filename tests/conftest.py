@@ -12,6 +12,24 @@ SCENES = ROOT / "scenes"
 CMU = SCENES / "cmu"
 
 
+def standing_body(swing: bool = False):
+    """A hand-made standing cone body (no MoCap): ``(BodyModel, x (31,))``.
+
+    ``swing`` moves the left arm forward and the left leg back, so limbs overlap in side views.
+    """
+    from tracker.body import N_DOF, BodyModel
+
+    rest = np.array([[0, 0, 0.50], [0, 0, 0.26], [0, 0, -0.29], [0, 0, -0.25], [0, 0, -0.29], [0, 0, -0.25],
+                     [0, 0, -0.42], [0, 0, -0.42], [0, 0, -0.42], [0, 0, -0.42]], float)
+    model = BodyModel.from_lengths(rest, [[0, 0.18, -0.03], [0, -0.18, -0.03]], [[0, 0.09, -0.05], [0, -0.09, -0.05]],
+                                   [[0, 1.0, 0], [0, 1.0, 0], [0, -1.0, 0], [0, -1.0, 0]], name="standing")
+    x = np.zeros(N_DOF)
+    x[2] = 0.94
+    if swing:
+        x[11], x[23] = 0.5, -0.3
+    return model, x
+
+
 @pytest.fixture
 def rng():
     return np.random.default_rng(12345)

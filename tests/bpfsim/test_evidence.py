@@ -11,23 +11,13 @@ from bpfsim.degrade import (Degradations, Occluder, add_pixel_noise, apply_degra
 from bpfsim.evidence import edge_kernel, edge_map, silhouette_and_edges
 from bpfsim.render import BACKGROUND, FakeRenderer
 from bpfsim.rig import humaneva_rig
-from tracker.body import JOINTS, N_DOF, BodyModel, joint_centres
-
-
-def standing_body():
-    rest = np.array([[0, 0, 0.50], [0, 0, 0.26], [0, 0, -0.29], [0, 0, -0.25], [0, 0, -0.29], [0, 0, -0.25],
-                     [0, 0, -0.42], [0, 0, -0.42], [0, 0, -0.42], [0, 0, -0.42]], float)
-    model = BodyModel.from_lengths(rest, [[0, 0.18, -0.03], [0, -0.18, -0.03]], [[0, 0.09, -0.05], [0, -0.09, -0.05]],
-                                   [[0, 1.0, 0], [0, 1.0, 0], [0, -1.0, 0], [0, -1.0, 0]], name="standing")
-    x = np.zeros(N_DOF)
-    x[2] = 0.94
-    x[11], x[23] = 0.5, -0.3      # swing the left arm forward and the left leg back
-    return model, x
+from tests.conftest import standing_body
+from tracker.body import JOINTS, joint_centres
 
 
 @pytest.fixture(scope="module")
 def frame():
-    model, x = standing_body()
+    model, x = standing_body(swing=True)
     cams = humaneva_rig()
     out = FakeRenderer().render(model, x, cams, with_depth=True)
     return model, x, cams, out

@@ -21,7 +21,8 @@ from bpfsim.render import BACKGROUND, SEGMENT_COLOURS, FakeRenderer, make_render
 from bpfsim.render.base import cone_outline_points
 from bpfsim.render.pyrender_backend import frustum_mesh, osmesa_library_available
 from bpfsim.rig import humaneva_rig
-from tracker.body import JOINTS, N_DOF, SEGMENTS, BodyModel, forward, joint_centres
+from tests.conftest import standing_body
+from tracker.body import JOINTS, SEGMENTS, BodyModel, forward, joint_centres
 
 ROOT = Path(__file__).resolve().parents[2]
 CMU = ROOT / "scenes" / "cmu"
@@ -29,16 +30,6 @@ CMU = ROOT / "scenes" / "cmu"
 OSMESA_OK, OSMESA_WHY = osmesa_library_available()
 #: skip only when the OSMesa library cannot be loaded (the reason names libosmesa6)
 needs_osmesa = pytest.mark.skipif(not OSMESA_OK, reason=OSMESA_WHY)
-
-
-def standing_body() -> tuple[BodyModel, np.ndarray]:
-    rest = np.array([[0, 0, 0.50], [0, 0, 0.26], [0, 0, -0.29], [0, 0, -0.25], [0, 0, -0.29], [0, 0, -0.25],
-                     [0, 0, -0.42], [0, 0, -0.42], [0, 0, -0.42], [0, 0, -0.42]], float)
-    model = BodyModel.from_lengths(rest, [[0, 0.18, -0.03], [0, -0.18, -0.03]], [[0, 0.09, -0.05], [0, -0.09, -0.05]],
-                                   [[0, 1.0, 0], [0, 1.0, 0], [0, -1.0, 0], [0, -1.0, 0]], name="standing")
-    x = np.zeros(N_DOF)
-    x[2] = 0.94
-    return model, x
 
 
 @pytest.fixture(scope="module")
