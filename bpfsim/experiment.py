@@ -60,6 +60,8 @@ File format
     particles = 20              # optional: particles per layer (default 40)
     layers = 5                  # optional: annealing layers (default 5)
     survival = 0.5              # optional: survival rate alpha in (0, 1) (default 0.5)
+    terms = ["edge", "silhouette", "coverage"]   # optional: weighting terms (tracker.weighting.TERMS;
+                                #   default the paper's edge + silhouette)
 
 Paths naming inputs (``scene``, ``sequence``, ``models.dir``, the clips of
 ``models.activities``) are relative to the experiment file, or absolute.
@@ -81,7 +83,7 @@ Per run label, over the seeds: mean and sample standard deviation
 (``ddof = 1``; empty for one seed) of each seed's mean error (mm), max error
 (mm), lost frames (error > 150 mm), activity accuracy (hmm runs) and frames/s
 (filter time only).  ``results.csv`` columns: ``label, method, particles,
-layers, survival, seeds, n_seeds, complete``, then ``Q`` and ``Q_std`` for
+layers, survival, terms`` (joined by ``+``), ``seeds, n_seeds, complete``, then ``Q`` and ``Q_std`` for
 ``Q`` in ``mean_mm, max_mm, lost_frames, activity_accuracy, fps``; floats are
 written in full (``repr``).  ``results.json`` also holds every seed's summary.
 Figures (first seed): ``figures/error.png`` (every run), ``figures/share-<label>.png``
@@ -105,6 +107,7 @@ from pathlib import Path
 import numpy as np
 
 from bpfsim.fileio import write_text_atomic
+from tracker.weighting import DEFAULT_TERMS, TERMS, check_terms
 
 __all__ = ["RunSpec", "ModelsSpec", "FiguresSpec", "Experiment", "ExperimentResult", "load_experiment",
            "parse_experiment", "run_experiment", "ensure_sequence", "ensure_models", "pca_floor",
@@ -125,6 +128,7 @@ class RunSpec:
     particles: int = 40
     layers: int = 5
     survival: float = 0.5
+    terms: tuple = DEFAULT_TERMS
 
 
 @dataclass(frozen=True)
@@ -345,7 +349,7 @@ def parse_experiment(text: str, path, output: Path | None = None) -> Experiment:
     runs, labels = [], set()
     for k, r in enumerate(runs_raw):
         t = _Table(path, f"run[{k}]", r)
-        t.check_keys({"label", "method", "particles", "layers", "survival"})
+        t.check_keys({"label", "method", "particles", "layers", "survival", "terms"})
         label = t.name("label")
         if label in labels:
             raise t.error("label", f"{label!r} is used by an earlier run; labels must be distinct")
@@ -353,8 +357,17 @@ def parse_experiment(text: str, path, output: Path | None = None) -> Experiment:
         method = t.get("method", (str,), required=True)
         if method not in METHODS:
             raise t.error("method", f"must be 'apf' or 'hmm', got {method!r}")
+        terms = t.get("terms", (list,), list(DEFAULT_TERMS))
+        try:
+            terms = check_terms(terms) if all(isinstance(v, str) for v in terms) else None
+        except ValueError:
+            terms = None
+        if terms is None:
+            raise t.error("terms", f"must be a non-empty list of names from {list(TERMS)}, "
+                                   f"got {t.data.get('terms')!r}")
         runs.append(RunSpec(label=label, method=method, particles=t.integer("particles", 40, lo=1),
-                            layers=t.integer("layers", 5, lo=1), survival=t.number("survival", 0.5, lo=0.0, hi=1.0)))
+                            layers=t.integer("layers", 5, lo=1), survival=t.number("survival", 0.5, lo=0.0, hi=1.0),
+                            terms=terms))
     return Experiment(path=path, name=name, output=out_dir, seeds=tuple(seeds), runs=tuple(runs), scene=scene,
                       sequence=sequence, models=models, pca_floor=floor, frames=frames, figures=figures)
 
@@ -539,7 +552,7 @@ def results_rows(exp: Experiment, summaries: dict) -> list[dict]:
     for r in exp.runs:
         per_seed = summaries.get(r.label, {})
         row = {"label": r.label, "method": r.method, "particles": r.particles, "layers": r.layers,
-               "survival": r.survival, "seeds": " ".join(str(s) for s in per_seed),
+               "survival": r.survival, "terms": "+".join(r.terms), "seeds": " ".join(str(s) for s in per_seed),
                "n_seeds": len(per_seed), "complete": all(s.get("complete", False) for s in per_seed.values())}
         for q in _QUANTITIES:
             row[q], row[f"{q}_std"] = _mean_std([s.get(q) for s in per_seed.values()])
@@ -581,11 +594,12 @@ def results_markdown(exp: Experiment, rows: list[dict], summaries: dict, floor: 
     lines += ["Mean ± standard deviation over seeds (sample s.d.; none for one seed). "
               "Errors: mean distance over the 15 joint centres, frames 1.. (frame 0 is the "
               "ground-truth start); lost: error > 150 mm; frames/s: filter time only.", "",
-              "| run | method | particles x layers | seeds | mean error (mm) | max error (mm) | lost frames "
-              "| activity accuracy (%) | frames/s |",
-              "|---|---|---|---|---|---|---|---|---|"]
+              "| run | method | particles x layers | weighting terms | seeds | mean error (mm) | max error (mm) "
+              "| lost frames | activity accuracy (%) | frames/s |",
+              "|---|---|---|---|---|---|---|---|---|---|"]
     for r in rows:
-        lines.append(f"| {r['label']} | {r['method']} | {r['particles']} x {r['layers']} | {r['n_seeds']} "
+        lines.append(f"| {r['label']} | {r['method']} | {r['particles']} x {r['layers']} | {r['terms']} "
+                     f"| {r['n_seeds']} "
                      f"| {_pm(r['mean_mm'], r['mean_mm_std'], '.1f')} | {_pm(r['max_mm'], r['max_mm_std'], '.1f')} "
                      f"| {_pm(r['lost_frames'], r['lost_frames_std'], '.1f')} "
                      f"| {_pm(r['activity_accuracy'], r['activity_accuracy_std'], '.1f', 100.0)} "
@@ -708,7 +722,7 @@ def run_experiment(exp: Experiment, fresh: bool = False, progress: bool = True,
         out = run_file(exp, r, seed)
         run_files.setdefault(r.label, {})[seed] = out
         config = RunConfig(method=r.method, particles=r.particles, layers=r.layers, survival=r.survival,
-                           seed=seed, models=str(models_dir) if models_dir else None)
+                           seed=seed, models=str(models_dir) if models_dir else None, terms=r.terms)
         head = f"[track {k}/{len(jobs)}] {r.label} ({r.method} {r.particles}x{r.layers}) seed {seed}"
         if not fresh and _reusable(out, asdict(config), seq_path, n, newer):
             _say(progress, f"{head}: reusing {out}")

@@ -30,7 +30,7 @@ import numpy as np
 
 from tracker import body as B
 from tracker.apf import AnnealedPF
-from tracker.weighting import Evidence, log_weights
+from tracker.weighting import DEFAULT_TERMS, Evidence, check_terms, log_weights
 
 __all__ = ["RunConfig", "RunResult", "track_sequence", "summarise_frames", "activity_accuracy", "LOST_MM"]
 
@@ -49,7 +49,7 @@ class RunConfig:
     seed: int = 0
     models: str | None = None          # directory of trained activity models
     smooth_s: float = 0.2              # activity-share smoothing window, s
-    terms: tuple = ("edge", "silhouette")  # weighting-function error terms
+    terms: tuple = DEFAULT_TERMS       # weighting-function error terms (tracker.weighting.TERMS)
 
     def __post_init__(self):
         if self.method not in METHODS:
@@ -58,6 +58,8 @@ class RunConfig:
             raise ValueError(f"need particles >= 1 and layers >= 1, got {self.particles}, {self.layers}")
         if not 0.0 < self.survival < 1.0:
             raise ValueError(f"survival rate must lie in (0, 1), got {self.survival}")
+        # a list (as JSON gives it back) or one name is fine; unknown names are not
+        object.__setattr__(self, "terms", check_terms(self.terms))
         if self.method == "hmm" and not self.models:
             raise ValueError("method 'hmm' needs trained activity models (--models DIR; see 'bpfsim train')")
 
@@ -223,7 +225,7 @@ def track_sequence(sequence, config: RunConfig, P: np.ndarray | None = None,
                        share=np.bincount(pf.labels, minlength=M) / config.particles)
         else:
             ev = Evidence(sequence.cameras, sequence.silhouettes[t], sequence.edges[t])
-            res = pf.step(partial(log_weights, model, evidence=ev, terms=tuple(config.terms)))
+            res = pf.step(partial(log_weights, model, evidence=ev, terms=config.terms))
             est = res.estimate
             rec = dict(ess=res.ess, beta=res.beta, max_loglik=res.max_loglik,
                        seconds=res.seconds, share=res.share)

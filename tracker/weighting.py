@@ -39,6 +39,27 @@ and the weight is ``w = exp(-sum_c (edge_c + sil_c))``, i.e.
 or behind a camera, are skipped (left out of the means); a camera that sees
 no sample of the body contributes 0.
 
+The coverage term (optional; not in the paper)
+----------------------------------------------
+The silhouette term above is one-sided: it asks that the body's samples lie
+on foreground, never that the foreground be explained.  A body shifted by
+less than half a limb radius, or an arm tucked into the torso's silhouette,
+costs nothing, so on clean data the likelihood pins the root's position to
+only about 15 mm.  The **coverage** term is the other direction of the
+bidirectional silhouette likelihood (Sminchisescu & Telea 2002; Sigal,
+Balan & Black, IJCV 2010)::
+
+    cov_c = fraction of camera c's foreground samples that no projected cone covers
+
+Foreground samples are the silhouette's pixels on a grid of
+:data:`FOREGROUND_STEP` px (:meth:`Evidence.foreground_samples`, once per
+frame).  Each cone projects to the 2-D "tapered capsule" round its projected
+axis, with the half-widths at its two ends measured between the projections
+of its two occluding contour points there (the edge samples at s = 0 and 1).
+A cone with an end behind a camera covers nothing there.  Ask for it with
+``terms=("edge", "silhouette", "coverage")``; :data:`DEFAULT_TERMS` is the
+paper's pair.
+
 Everything is vectorised over particles x cameras x sample points: one call
 is a few array operations on ``(C, N, 10, K)`` stacks.
 """
@@ -52,7 +73,8 @@ import numpy as np
 from tracker import body as B
 from tracker.camera import Camera
 
-__all__ = ["Evidence", "SamplePattern", "log_weights", "errors"]
+__all__ = ["Evidence", "SamplePattern", "log_weights", "errors", "errors_numpy", "coverage_errors",
+           "coverage_errors_numpy", "TERMS", "DEFAULT_TERMS", "FOREGROUND_STEP"]
 
 
 @dataclass(frozen=True)
@@ -81,6 +103,14 @@ class SamplePattern:
         sil_u = np.linspace(-1.0, 1.0, n_across + 2)[1:-1]
         return cls(edge_s, sil_s, sil_u)
 
+
+#: error terms the weighting function can sum (see the module docs)
+TERMS = ("edge", "silhouette", "coverage")
+#: the paper's weighting function (Deutscher & Reid's two terms)
+DEFAULT_TERMS = ("edge", "silhouette")
+
+#: grid step of the coverage term's foreground samples, px
+FOREGROUND_STEP = 4
 
 #: cost of a uint8 map value v: (1 - v/255)^2
 COST_LUT = ((1.0 - np.arange(256) / 255.0) ** 2).astype(np.float64)
@@ -131,13 +161,44 @@ class Evidence:
         self.dist = np.stack([c.dist for c in cameras])
         self.centres = np.stack([c.centre for c in cameras])
         self.max_r2 = np.array([c.max_r2 for c in cameras])
+        self._fg = {}
 
-    def project(self, X: np.ndarray):
-        """Project per-camera points ``X`` (C, ..., 3) m -> flat pixel index and in-view mask (C, ...).
+    def foreground_samples(self, step: int = None) -> tuple[np.ndarray, np.ndarray]:
+        """Silhouette pixels on a grid of ``step`` px (default :data:`FOREGROUND_STEP`), per camera.
 
-        Out-of-image or behind-camera points get index 0 and ``False``.
+        Returns
+        -------
+        uv : (C, K, 2) float64
+            Pixel coordinates ``(u, v)`` (column, row) of the foreground pixels
+            whose row and column are multiples of ``step``; camera ``c`` has
+            ``counts[c]`` of them, the rest of its rows are padding.
+        counts : (C,) int64
+
+        Computed once per ``step`` and kept (an Evidence is one frame).
         """
-        C, H, W = self.shape
+        step = FOREGROUND_STEP if step is None else int(step)
+        if step < 1:
+            raise ValueError(f"Evidence.foreground_samples: step must be >= 1 px, got {step}")
+        cached = self._fg.get(step)
+        if cached is None:
+            C, H, W = self.shape
+            grid = self.sil.reshape(C, H, W)[:, ::step, ::step] >= 128
+            counts = grid.reshape(C, -1).sum(axis=1).astype(np.int64)
+            uv = np.zeros((C, max(int(counts.max()), 1), 2))
+            for c in range(C):
+                rows, cols = np.nonzero(grid[c])
+                uv[c, :counts[c], 0] = cols * step
+                uv[c, :counts[c], 1] = rows * step
+            cached = self._fg[step] = (uv, counts)
+        return cached
+
+    def project_float(self, X: np.ndarray):
+        """Project per-camera points ``X`` (C, ..., 3) m -> ``u, v`` px and a mask (C, ...).
+
+        The mask is False behind a camera or where the lens model folds over
+        (:attr:`tracker.camera.Camera.max_r2`); it does not test the image bounds.
+        """
+        C = self.shape[0]
         sh = X.shape
         Xf = X.reshape(C, -1, 3)
         Xc = np.einsum("cij,cmj->cmi", self.R, Xf) + self.t[:, None, :]
@@ -153,11 +214,21 @@ class Evidence:
         K = self.K
         u = K[:, 0, 0, None] * xd + K[:, 0, 1, None] * yd + K[:, 0, 2, None]
         v = K[:, 1, 1, None] * yd + K[:, 1, 2, None]
+        ok = (z > 1e-6) & ~fold
+        return u.reshape(sh[:-1]), v.reshape(sh[:-1]), ok.reshape(sh[:-1])
+
+    def project(self, X: np.ndarray):
+        """Project per-camera points ``X`` (C, ..., 3) m -> flat pixel index and in-view mask (C, ...).
+
+        Out-of-image or behind-camera points get index 0 and ``False``.
+        """
+        C, H, W = self.shape
+        u, v, ok = self.project_float(X)
         ui = np.rint(u).astype(np.int64)
         vi = np.rint(v).astype(np.int64)
-        ok = (z > 1e-6) & ~fold & (ui >= 0) & (ui < W) & (vi >= 0) & (vi < H)
-        idx = np.where(ok, (np.arange(C)[:, None] * H + vi) * W + ui, 0)
-        return idx.reshape(sh[:-1]), ok.reshape(sh[:-1])
+        ok = ok & (ui >= 0) & (ui < W) & (vi >= 0) & (vi < H)
+        idx = np.where(ok, (np.arange(C).reshape((C,) + (1,) * (ui.ndim - 1)) * H + vi) * W + ui, 0)
+        return idx, ok
 
 
 def _sample_points(model: B.BodyModel, pose: B.Pose, centres: np.ndarray, pattern: SamplePattern):
@@ -214,27 +285,104 @@ def errors(model: B.BodyModel, x: np.ndarray, evidence: Evidence,
     return out_edge, out_sil
 
 
-TERMS = ("edge", "silhouette")
 
 
 def log_weights(model: B.BodyModel, x: np.ndarray, evidence: Evidence,
-                pattern: SamplePattern | None = None, terms: tuple = TERMS) -> np.ndarray:
+                pattern: SamplePattern | None = None, terms: tuple = DEFAULT_TERMS) -> np.ndarray:
     """Log-weights ``(N,)`` of configurations ``x`` (N, 31); ``-inf`` for impossible poses.
 
-    ``terms`` picks which error measures are summed (both by default); leaving
-    one out is for ablations and for showing that regression checks bite.
+    ``terms`` picks which error measures of :data:`TERMS` are summed: the
+    paper's edge and silhouette terms by default; add ``"coverage"`` for the
+    bidirectional silhouette likelihood; leaving one out is for ablations and
+    for showing that regression checks bite.
     """
-    unknown = set(terms) - set(TERMS)
-    if unknown or not terms:
-        raise ValueError(f"unknown weighting terms {sorted(unknown)}; choose from {list(TERMS)}")
+    terms = check_terms(terms)
     x = np.asarray(x, dtype=float)
     if x.ndim == 1:
         x = x[None]
     pose = B.forward(model, x)
-    edge, sil = errors(model, x, evidence, pattern, pose)
-    ll = -((edge if "edge" in terms else 0.0) + (sil if "silhouette" in terms else 0.0)).sum(axis=1)
+    ll = np.zeros(x.shape[0])
+    if "edge" in terms or "silhouette" in terms:
+        edge, sil = errors(model, x, evidence, pattern, pose)
+        if "edge" in terms:
+            ll -= edge.sum(axis=1)
+        if "silhouette" in terms:
+            ll -= sil.sum(axis=1)
+    if "coverage" in terms:
+        ll -= coverage_errors(model, x, evidence, pose).sum(axis=1)
     bad = B.intersecting(model, pose=pose) | ~B.within_limits(x)
     return np.where(bad, -np.inf, ll)
+
+
+def check_terms(terms) -> tuple:
+    """``terms`` as a tuple of names from :data:`TERMS` (a list from JSON is fine).
+
+    Raises
+    ------
+    ValueError
+        An unknown name, or no term at all.
+    """
+    if isinstance(terms, str):
+        terms = (terms,)
+    terms = tuple(terms)
+    unknown = set(terms) - set(TERMS)
+    if unknown or not terms:
+        raise ValueError(f"unknown weighting terms {sorted(unknown)}; choose one or more of {list(TERMS)}")
+    return terms
+
+
+def _contour_ends(model: B.BodyModel, pose: B.Pose, centres: np.ndarray) -> np.ndarray:
+    """Axis ends and their two occluding contour points, per camera: (C, N, 10, 6, 3) m.
+
+    Order along axis 3: start, end, start + r0 e, start - r0 e, end + r1 e, end - r1 e.
+    """
+    a, b = pose.start, pose.end
+    view = centres[:, None, None, :] - 0.5 * (a + b)[None]
+    e = np.cross((b - a)[None], view)
+    e /= np.maximum(np.linalg.norm(e, axis=-1, keepdims=True), 1e-12)
+    e0 = e * model.radii[:, 0, None]
+    e1 = e * model.radii[:, 1, None]
+    A, Bn = np.broadcast_to(a, e.shape), np.broadcast_to(b, e.shape)
+    return np.stack([A, Bn, A + e0, A - e0, Bn + e1, Bn - e1], axis=3)
+
+
+def coverage_errors_numpy(model: B.BodyModel, x: np.ndarray, evidence: Evidence,
+                          pose: B.Pose | None = None) -> np.ndarray:
+    """Pure-NumPy reference of :func:`coverage_errors` (same results, slower)."""
+    pose = pose or B.forward(model, x)
+    uv, counts = evidence.foreground_samples()
+    u, v, ok = evidence.project_float(_contour_ends(model, pose, evidence.centres))   # (C, N, 10, 6)
+    valid = ok.all(axis=-1)
+    ua, va, ub, vb = u[..., 0], v[..., 0], u[..., 1], v[..., 1]
+    ra = 0.5 * np.hypot(u[..., 2] - u[..., 3], v[..., 2] - v[..., 3])
+    rb = 0.5 * np.hypot(u[..., 4] - u[..., 5], v[..., 4] - v[..., 5])
+    du, dv = ub - ua, vb - va
+    L2 = np.maximum(du * du + dv * dv, 1e-12)
+    pu, pv = uv[:, None, None, :, 0], uv[:, None, None, :, 1]                          # (C, 1, 1, K)
+    s = np.clip(((pu - ua[..., None]) * du[..., None] + (pv - va[..., None]) * dv[..., None])
+                / L2[..., None], 0.0, 1.0)                                             # (C, N, 10, K)
+    qu = ua[..., None] + s * du[..., None] - pu
+    qv = va[..., None] + s * dv[..., None] - pv
+    r = ra[..., None] + s * (rb - ra)[..., None]
+    covered = ((qu * qu + qv * qv <= r * r) & valid[..., None]).any(axis=2)            # (C, N, K)
+    real = np.arange(uv.shape[1])[None, :] < counts[:, None]                          # (C, K)
+    miss = (~covered & real[:, None, :]).sum(axis=-1)
+    return (miss / np.maximum(counts, 1)[:, None]).T
+
+
+def coverage_errors(model: B.BodyModel, x: np.ndarray, evidence: Evidence,
+                    pose: B.Pose | None = None) -> np.ndarray:
+    """Per-camera coverage error ``(N, C)`` in [0, 1]: the share of foreground samples left uncovered."""
+    if _coverage_kernel is None:
+        return coverage_errors_numpy(model, x, evidence, pose)
+    pose = pose or B.forward(model, x)
+    uv, counts = evidence.foreground_samples()
+    N, C = pose.start.shape[0], evidence.shape[0]
+    out = np.empty((N, C))
+    _coverage_kernel(np.ascontiguousarray(pose.start), np.ascontiguousarray(pose.end), model.radii,
+                     evidence.centres, evidence.R, evidence.t, evidence.K, evidence.dist, evidence.max_r2,
+                     uv, counts, out)
+    return out
 
 
 # --- compiled kernel -------------------------------------------------------
@@ -324,12 +472,119 @@ def _kernel_impl(start, end, radii, centres, R, t, K, dist, max_r2, edge_s, sil_
             out_sil[n, c] = s_sum / s_cnt if s_cnt > 0 else 0.0
 
 
+def _project_impl(px, py, pz, R, t, K, dist, max_r2, c):
+    """One world point into camera c: (ok, u, v); ok is False behind the camera or past the fold."""
+    xc = R[c, 0, 0] * px + R[c, 0, 1] * py + R[c, 0, 2] * pz + t[c, 0]
+    yc = R[c, 1, 0] * px + R[c, 1, 1] * py + R[c, 1, 2] * pz + t[c, 1]
+    zc = R[c, 2, 0] * px + R[c, 2, 1] * py + R[c, 2, 2] * pz + t[c, 2]
+    if zc <= 1e-6:
+        return False, 0.0, 0.0
+    x = xc / zc
+    y = yc / zc
+    r2 = x * x + y * y
+    if r2 > max_r2[c]:
+        return False, 0.0, 0.0
+    radial = 1.0 + r2 * (dist[c, 0] + r2 * (dist[c, 1] + r2 * dist[c, 4]))
+    xd = x * radial + 2.0 * dist[c, 2] * x * y + dist[c, 3] * (r2 + 2.0 * x * x)
+    yd = y * radial + dist[c, 2] * (r2 + 2.0 * y * y) + 2.0 * dist[c, 3] * x * y
+    return True, K[c, 0, 0] * xd + K[c, 0, 1] * yd + K[c, 0, 2], K[c, 1, 1] * yd + K[c, 1, 2]
+
+
+def _coverage_impl(start, end, radii, centres, R, t, K, dist, max_r2, fg_uv, fg_count, out):
+    N, S = start.shape[0], start.shape[1]
+    C = R.shape[0]
+    for n in _prange(N):
+        seg = np.empty((S, 6))          # ua, va, du, dv, ra, rb of each projected cone
+        valid = np.empty(S, np.bool_)
+        uvs = np.empty((2, 3, 2))       # axis end, contour +e, contour -e; at start and end
+        box = np.empty((S, 4))          # u_min, u_max, v_min, v_max of each projected cone
+        for c in range(C):
+            if fg_count[c] == 0:
+                out[n, c] = 0.0
+                continue
+            for g in range(S):
+                ax = end[n, g, 0] - start[n, g, 0]
+                ay = end[n, g, 1] - start[n, g, 1]
+                az = end[n, g, 2] - start[n, g, 2]
+                vx = centres[c, 0] - 0.5 * (start[n, g, 0] + end[n, g, 0])
+                vy = centres[c, 1] - 0.5 * (start[n, g, 1] + end[n, g, 1])
+                vz = centres[c, 2] - 0.5 * (start[n, g, 2] + end[n, g, 2])
+                ex = ay * vz - az * vy
+                ey = az * vx - ax * vz
+                ez = ax * vy - ay * vx
+                en = (ex * ex + ey * ey + ez * ez) ** 0.5
+                if en < 1e-12:
+                    en = 1e-12
+                ex /= en
+                ey /= en
+                ez /= en
+                ok = True
+                for k in range(2):
+                    ox = start[n, g, 0] if k == 0 else end[n, g, 0]
+                    oy = start[n, g, 1] if k == 0 else end[n, g, 1]
+                    oz = start[n, g, 2] if k == 0 else end[n, g, 2]
+                    rad = radii[g, k]
+                    for j in range(3):
+                        sgn = 0.0 if j == 0 else (1.0 if j == 1 else -1.0)
+                        okp, uu, vv = _project(ox + sgn * rad * ex, oy + sgn * rad * ey, oz + sgn * rad * ez,
+                                               R, t, K, dist, max_r2, c)
+                        ok = ok and okp
+                        uvs[k, j, 0] = uu
+                        uvs[k, j, 1] = vv
+                valid[g] = ok
+                seg[g, 0] = uvs[0, 0, 0]
+                seg[g, 1] = uvs[0, 0, 1]
+                seg[g, 2] = uvs[1, 0, 0] - uvs[0, 0, 0]
+                seg[g, 3] = uvs[1, 0, 1] - uvs[0, 0, 1]
+                seg[g, 4] = 0.5 * ((uvs[0, 1, 0] - uvs[0, 2, 0]) ** 2 + (uvs[0, 1, 1] - uvs[0, 2, 1]) ** 2) ** 0.5
+                seg[g, 5] = 0.5 * ((uvs[1, 1, 0] - uvs[1, 2, 0]) ** 2 + (uvs[1, 1, 1] - uvs[1, 2, 1]) ** 2) ** 0.5
+            for g in range(S):
+                rmax = max(seg[g, 4], seg[g, 5])
+                box[g, 0] = min(seg[g, 0], seg[g, 0] + seg[g, 2]) - rmax
+                box[g, 1] = max(seg[g, 0], seg[g, 0] + seg[g, 2]) + rmax
+                box[g, 2] = min(seg[g, 1], seg[g, 1] + seg[g, 3]) - rmax
+                box[g, 3] = max(seg[g, 1], seg[g, 1] + seg[g, 3]) + rmax
+            miss = 0
+            last = 0
+            for k in range(fg_count[c]):
+                pu = fg_uv[c, k, 0]
+                pv = fg_uv[c, k, 1]
+                covered = False
+                for gi in range(S):
+                    # raster-ordered samples: try the cone that covered the last one first
+                    g = (gi + last) % S
+                    if not valid[g] or pu < box[g, 0] or pu > box[g, 1] or pv < box[g, 2] or pv > box[g, 3]:
+                        continue
+                    du = seg[g, 2]
+                    dv = seg[g, 3]
+                    L2 = du * du + dv * dv
+                    if L2 < 1e-12:
+                        L2 = 1e-12
+                    s = ((pu - seg[g, 0]) * du + (pv - seg[g, 1]) * dv) / L2
+                    if s < 0.0:
+                        s = 0.0
+                    elif s > 1.0:
+                        s = 1.0
+                    qu = seg[g, 0] + s * du - pu
+                    qv = seg[g, 1] + s * dv - pv
+                    r = seg[g, 4] + s * (seg[g, 5] - seg[g, 4])
+                    if qu * qu + qv * qv <= r * r:
+                        covered = True
+                        last = g
+                        break
+                if not covered:
+                    miss += 1
+            out[n, c] = miss / fg_count[c]
+
+
 if _nb is not None:
     _prange = _nb.prange
     _kernel = _nb.njit(parallel=True, cache=True, fastmath=False)(_kernel_impl)
+    _project = _nb.njit(cache=True, fastmath=False)(_project_impl)
+    _coverage_kernel = _nb.njit(parallel=True, cache=True, fastmath=False)(_coverage_impl)
 else:  # pragma: no cover
     _prange = range
-    _kernel = None
+    _kernel = _coverage_kernel = None
 
 
 def errors_numpy(model, x, evidence, pattern=None, pose=None):

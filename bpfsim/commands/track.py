@@ -16,6 +16,9 @@ def add_parser(sub) -> None:
     p.add_argument("--particles", type=int, default=40, help="particles per layer")
     p.add_argument("--layers", type=int, default=5, help="annealing layers R")
     p.add_argument("--survival", type=float, default=0.5, help="particle survival rate alpha per layer")
+    p.add_argument("--terms", default=None,
+                   help="weighting terms, comma-separated, from edge, silhouette, coverage "
+                        "(default edge,silhouette: the paper's; coverage adds the bidirectional silhouette term)")
     p.add_argument("--seed", type=int, default=None, help="random seed (drawn and recorded if omitted)")
     p.add_argument("--frames", type=int, default=None, help="track only the first N frames")
     p.add_argument("-o", "--output", type=Path, required=True, help="run MCAP to write")
@@ -25,7 +28,8 @@ def add_parser(sub) -> None:
 
 def run_tracking(sequence_path: Path, output: Path, method: str = "apf", models: Path | None = None,
                  particles: int = 40, layers: int = 5, survival: float = 0.5, seed: int | None = None,
-                 frames: int | None = None, quiet: bool = True, sequence=None, config=None) -> dict:
+                 frames: int | None = None, quiet: bool = True, sequence=None, config=None,
+                 terms=None) -> dict:
     """Load -> track -> write; returns the run summary.
 
     ``sequence`` reuses a loaded sequence; ``config`` (a RunConfig) replaces
@@ -41,8 +45,9 @@ def run_tracking(sequence_path: Path, output: Path, method: str = "apf", models:
     if config is None:
         if seed is None:
             seed = int(np.random.SeedSequence().entropy % (2**31))
+        extra = {} if terms is None else {"terms": terms}
         config = RunConfig(method=method, particles=particles, layers=layers, survival=survival,
-                           seed=seed, models=str(models) if models else None)
+                           seed=seed, models=str(models) if models else None, **extra)
     method, particles, layers, models = config.method, config.particles, config.layers, config.models
     seq = sequence if sequence is not None else read_sequence(sequence_path)
     n = seq.gt_config.shape[0] if frames is None else min(frames, seq.gt_config.shape[0])
@@ -73,6 +78,7 @@ def _model_names(models):
 
 def run(args) -> int:
     summary = run_tracking(args.sequence, args.output, args.method, args.models, args.particles,
-                           args.layers, args.survival, args.seed, args.frames, quiet=args.quiet)
+                           args.layers, args.survival, args.seed, args.frames, quiet=args.quiet,
+                           terms=None if args.terms is None else [t.strip() for t in args.terms.split(",") if t.strip()])
     print(json.dumps(summary))
     return 0

@@ -114,7 +114,9 @@ def test_minimal_file_parses_with_defaults(tmp_path):
     exp = _parse(tmp_path, GOOD)
     assert exp.output == Path("out") / "x" and exp.seeds == (1,) and not exp.needs_models
     r = exp.runs[0]
-    assert (r.method, r.particles, r.layers, r.survival) == ("apf", 40, 5, 0.5)
+    assert (r.method, r.particles, r.layers, r.survival, r.terms) == ("apf", 40, 5, 0.5, ("edge", "silhouette"))
+    cov = _parse(tmp_path, GOOD + 'terms = ["edge", "silhouette", "coverage"]\n').runs[0]
+    assert cov.terms == ("edge", "silhouette", "coverage")
 
 
 @pytest.mark.parametrize("text, key", [
@@ -143,6 +145,8 @@ def test_unknown_key_names_file_and_key(tmp_path, text, key):
     (GOOD + "[models]\ndir = \"m\"\n", "models.dir: 'm' is not an activity-model directory"),
     (GOOD.replace("[[run]]", "frames = 1\n[[run]]"), "frames: must be an integer >= 2"),
     (GOOD + "[[run]\n", "not valid TOML"),
+    (GOOD + 'terms = ["edge", "shading"]\n', "run[0].terms: must be a non-empty list of names from"),
+    (GOOD + "terms = []\n", "run[0].terms: must be a non-empty list"),
 ])
 def test_bad_values_name_file_and_key(tmp_path, text, needle):
     with pytest.raises(ValueError) as exc:
@@ -154,7 +158,8 @@ def test_shipped_experiment_files_parse():
     for name, particles in (("fig1-walk", 20), ("fig23-combo", 40)):
         exp = load_experiment(SCENES / f"{name}.toml")
         assert exp.name == name and exp.seeds == (1, 2, 3, 4, 5) and exp.output == Path("out") / name
-        assert [(r.method, r.particles, r.layers) for r in exp.runs] == [("apf", particles, 5), ("hmm", particles, 5)]
+        assert [(r.method, r.particles, r.layers) for r in exp.runs] == [("apf", particles, 5), ("hmm", particles, 5)] * 2
+        assert [r.terms[-1] for r in exp.runs] == ["silhouette"] * 2 + ["coverage"] * 2
         assert exp.scene.is_file() and exp.pca_floor
 
 
@@ -213,7 +218,7 @@ def test_rerun_reuses_everything(tiny, capsys):
     assert main(["experiment", str(path), "--quiet", "--no-figures"]) == 0
     assert [p.stat().st_mtime_ns for p in files] == before
     out = capsys.readouterr().out
-    assert "| apf | apf | 8 x 2 | 2 |" in out and "| hmm | hmm | 8 x 2 | 2 |" in out
+    assert "| apf | apf | 8 x 2 | edge+silhouette | 2 |" in out and "| hmm | hmm | 8 x 2 | edge+silhouette | 2 |" in out
     assert "wrote " in out and "results.csv" in out
 
 

@@ -66,3 +66,20 @@ def test_run_file_reports_progress_and_completeness(regress_seq, tmp_path):
     part = read_run(cut)
     assert not part.complete and 0 < len(part.frames) < 12
     assert summary["frames"] == 11
+
+
+def test_weighting_terms_reach_the_filter_and_the_run_file(regress_seq, tmp_path, P):
+    """--terms: the coverage term changes the run, and the run file records the terms used."""
+    seq = regress_seq
+    runs = {}
+    for terms in (None, ["edge", "silhouette", "coverage"]):
+        out = tmp_path / f"{'default' if terms is None else 'cov'}.mcap"
+        run_tracking(seq.path, out, method="apf", particles=20, layers=3, seed=5, frames=10, sequence=seq, terms=terms)
+        runs[out.stem] = read_run(out)
+    assert runs["default"].run["config"]["terms"] == ["edge", "silhouette"]
+    assert runs["cov"].run["config"]["terms"] == ["edge", "silhouette", "coverage"]
+    assert runs["default"].array("estimate").tolist() != runs["cov"].array("estimate").tolist()
+    # a config read back from JSON (terms as a list) is the same config
+    assert RunConfig(terms=["edge", "silhouette"]) == RunConfig()
+    with pytest.raises(ValueError, match="unknown weighting terms"):
+        RunConfig(terms=("edge", "shading"))

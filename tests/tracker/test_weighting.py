@@ -3,7 +3,8 @@
 import numpy as np
 import pytest
 
-from tracker.weighting import Evidence, errors, errors_numpy, log_weights
+from tracker.weighting import (Evidence, check_terms, coverage_errors, coverage_errors_numpy, errors, errors_numpy,
+                               log_weights)
 
 pytestmark = pytest.mark.osmesa
 
@@ -74,3 +75,69 @@ def test_evidence_rejects_wrong_shapes(regress_seq):
     seq = regress_seq
     with pytest.raises(ValueError, match="cameras, height, width"):
         Evidence(seq.cameras, seq.silhouettes[0][:3], seq.edges[0])
+
+
+# --- the coverage (bidirectional silhouette) term ---------------------------------
+
+ALL_TERMS = ("edge", "silhouette", "coverage")
+
+
+def test_coverage_kernel_matches_numpy_reference(regress_seq, rng):
+    seq = regress_seq
+    x = seq.gt_config[12] + 0.05 * rng.standard_normal((30, 31))
+    x[0, 2] += 50.0                                            # one body above every camera
+    ev = _evidence(seq, 12)
+    np.testing.assert_array_equal(coverage_errors(seq.body, x, ev), coverage_errors_numpy(seq.body, x, ev))
+
+
+def test_ground_truth_covers_its_silhouettes_and_a_shift_uncovers_them(regress_seq):
+    seq = regress_seq
+    ev = _evidence(seq, 10)
+    x = np.repeat(seq.gt_config[10][None], 5, axis=0)
+    x[:, 0] += [0.0, 0.01, 0.02, 0.05, 0.1]
+    cov = coverage_errors(seq.body, x, ev)
+    assert cov.shape == (5, 4)
+    assert cov[0].max() < 0.05
+    assert np.all(np.diff(cov.sum(axis=1)) > 0), cov.sum(axis=1)
+    away = seq.gt_config[10].copy()
+    away[2] += 50.0
+    np.testing.assert_array_equal(coverage_errors(seq.body, away[None], ev), 1.0)   # nothing explained
+
+
+def test_coverage_pins_the_root_position_the_one_sided_likelihood_leaves_loose(regress_seq):
+    """Over a 9 x 9 x 9 grid of root offsets (+-4 cm), the best-scoring offset of the true pose."""
+    seq = regress_seq
+    g = np.linspace(-0.04, 0.04, 9)
+    D = np.stack(np.meshgrid(g, g, g, indexing="ij"), -1).reshape(-1, 3)
+    off = {}
+    for terms in (("edge", "silhouette"), ALL_TERMS):
+        dist = []
+        for t in (2, 10, 18, 26, 34):
+            X = np.repeat(seq.gt_config[t][None], len(D), axis=0)
+            X[:, :3] += D
+            dist.append(np.linalg.norm(D[np.argmax(log_weights(seq.body, X, _evidence(seq, t), terms=terms))]))
+        off[terms] = 1000.0 * np.mean(dist)
+    assert off[ALL_TERMS] <= 4.0, off
+    assert off[ALL_TERMS] < off[("edge", "silhouette")], off
+
+
+def test_terms_are_summed_as_asked(regress_seq, rng):
+    seq = regress_seq
+    ev = _evidence(seq, 5)
+    x = seq.gt_config[5] + 0.02 * rng.standard_normal((8, 31))
+    edge, sil = errors(seq.body, x, ev)
+    cov = coverage_errors(seq.body, x, ev)
+    ll = log_weights(seq.body, x, ev, terms=ALL_TERMS)
+    ok = np.isfinite(ll)
+    assert ok.any()
+    np.testing.assert_allclose(ll[ok], -(edge + sil + cov).sum(axis=1)[ok])
+    np.testing.assert_allclose(log_weights(seq.body, x, ev, terms=["coverage"])[ok], -cov.sum(axis=1)[ok])
+    np.testing.assert_allclose(log_weights(seq.body, x, ev)[ok], -(edge + sil).sum(axis=1)[ok])
+
+
+def test_unknown_or_empty_terms_are_refused():
+    assert check_terms(["edge", "coverage"]) == ("edge", "coverage")
+    with pytest.raises(ValueError, match="unknown weighting terms.*'edges'"):
+        check_terms(("edges",))
+    with pytest.raises(ValueError, match="unknown weighting terms"):
+        check_terms(())
