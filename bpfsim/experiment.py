@@ -728,8 +728,7 @@ def run_experiment(exp: Experiment, fresh: bool = False, progress: bool = True,
             _say(progress, f"{head}: reusing {out}")
             continue
         _say(progress, f"{head} -> {out}")
-        run_tracking(seq_path, out, method=r.method, models=models_dir, particles=r.particles, layers=r.layers,
-                     survival=r.survival, seed=seed, frames=n, quiet=not progress, sequence=seq)
+        run_tracking(seq_path, out, models=models_dir, frames=n, quiet=not progress, sequence=seq, config=config)
 
     # results: recomputed from the files, exactly as 'bpfsim inspect' does
     _step(progress, "results", f"tables and figures in {exp.output}")

@@ -81,6 +81,7 @@ label = "hmm"
 method = "hmm"
 particles = 8
 layers = 2
+terms = ["edge", "silhouette", "coverage"]
 '''
 
 
@@ -174,6 +175,11 @@ def test_results_match_the_run_files(tiny):
         files = res.run_files[row["label"]]
         assert sorted(files) == [1, 2] and row["n_seeds"] == "2" and row["complete"] == "True"
         sums = [summarise(read_run(files[s])) for s in (1, 2)]
+        spec = next(r for r in res.experiment.runs if r.label == row["label"])
+        for s in (1, 2):          # every setting of the [[run]] reached the tracker
+            cfg = read_run(files[s]).run["config"]
+            assert (cfg["method"], cfg["particles"], cfg["layers"], cfg["survival"], tuple(cfg["terms"]), cfg["seed"]) \
+                == (spec.method, spec.particles, spec.layers, spec.survival, spec.terms, s)
         assert all(s["complete"] and s["frames"] == 39 for s in sums)
         for q in ("mean_mm", "max_mm", "lost_frames", "fps") + (("activity_accuracy",) if row["label"] == "hmm" else ()):
             v = np.array([s[q] for s in sums], float)
@@ -185,6 +191,7 @@ def test_results_match_the_run_files(tiny):
         for s, seed in zip(sums, (1, 2)):
             assert f"| {row['label']} | {seed} | 39 | {s['mean_mm']:.1f} | {s['median_mm']:.1f} |" in md
     assert rows[0]["activity_accuracy"] == ""          # plain APF: no classifier
+    assert [r["terms"] for r in rows] == ["edge+silhouette", "edge+silhouette+coverage"]
     j = json.loads((out / "results.json").read_text())
     assert j["runs"]["hmm"]["2"]["summary"]["mean_mm"] == summarise(read_run(res.run_files["hmm"][2]))["mean_mm"]
 
@@ -218,7 +225,7 @@ def test_rerun_reuses_everything(tiny, capsys):
     assert main(["experiment", str(path), "--quiet", "--no-figures"]) == 0
     assert [p.stat().st_mtime_ns for p in files] == before
     out = capsys.readouterr().out
-    assert "| apf | apf | 8 x 2 | edge+silhouette | 2 |" in out and "| hmm | hmm | 8 x 2 | edge+silhouette | 2 |" in out
+    assert "| apf | apf | 8 x 2 | edge+silhouette | 2 |" in out and "| hmm | hmm | 8 x 2 | edge+silhouette+coverage | 2 |" in out
     assert "wrote " in out and "results.csv" in out
 
 
