@@ -62,6 +62,8 @@ File format
     survival = 0.5              # optional: survival rate alpha in (0, 1) (default 0.5)
     terms = ["edge", "silhouette", "coverage"]   # optional: weighting terms (tracker.weighting.TERMS;
                                 #   default the paper's edge + silhouette)
+    noise_cov = "diagonal"      # optional: "full" (default) or "diagonal" dispersion covariance P
+                                #   (tracker.dynamics.noise_covariance)
 
 Paths naming inputs (``scene``, ``sequence``, ``models.dir``, the clips of
 ``models.activities``) are relative to the experiment file, or absolute.
@@ -83,7 +85,7 @@ Per run label, over the seeds: mean and sample standard deviation
 (``ddof = 1``; empty for one seed) of each seed's mean error (mm), max error
 (mm), lost frames (error > 150 mm), activity accuracy (hmm runs) and frames/s
 (filter time only).  ``results.csv`` columns: ``label, method, particles,
-layers, survival, terms`` (joined by ``+``), ``seeds, n_seeds, complete``, then ``Q`` and ``Q_std`` for
+layers, survival, terms`` (joined by ``+``), ``noise_cov, seeds, n_seeds, complete``, then ``Q`` and ``Q_std`` for
 ``Q`` in ``mean_mm, max_mm, lost_frames, activity_accuracy, fps``; floats are
 written in full (``repr``).  ``results.json`` also holds every seed's summary.
 Figures (first seed): ``figures/error.png`` (every run), ``figures/share-<label>.png``
@@ -107,6 +109,7 @@ from pathlib import Path
 import numpy as np
 
 from bpfsim.fileio import write_text_atomic
+from tracker.dynamics import NOISE_COVS
 from tracker.weighting import DEFAULT_TERMS, TERMS, check_terms
 
 __all__ = ["RunSpec", "ModelsSpec", "FiguresSpec", "Experiment", "ExperimentResult", "load_experiment",
@@ -129,6 +132,7 @@ class RunSpec:
     layers: int = 5
     survival: float = 0.5
     terms: tuple = DEFAULT_TERMS
+    noise_cov: str = "full"
 
 
 @dataclass(frozen=True)
@@ -349,7 +353,7 @@ def parse_experiment(text: str, path, output: Path | None = None) -> Experiment:
     runs, labels = [], set()
     for k, r in enumerate(runs_raw):
         t = _Table(path, f"run[{k}]", r)
-        t.check_keys({"label", "method", "particles", "layers", "survival", "terms"})
+        t.check_keys({"label", "method", "particles", "layers", "survival", "terms", "noise_cov"})
         label = t.name("label")
         if label in labels:
             raise t.error("label", f"{label!r} is used by an earlier run; labels must be distinct")
@@ -365,9 +369,12 @@ def parse_experiment(text: str, path, output: Path | None = None) -> Experiment:
         if terms is None:
             raise t.error("terms", f"must be a non-empty list of names from {list(TERMS)}, "
                                    f"got {t.data.get('terms')!r}")
+        noise_cov = t.get("noise_cov", (str,), "full")
+        if noise_cov not in NOISE_COVS:
+            raise t.error("noise_cov", f"must be one of {list(NOISE_COVS)}, got {noise_cov!r}")
         runs.append(RunSpec(label=label, method=method, particles=t.integer("particles", 40, lo=1),
                             layers=t.integer("layers", 5, lo=1), survival=t.number("survival", 0.5, lo=0.0, hi=1.0),
-                            terms=terms))
+                            terms=terms, noise_cov=noise_cov))
     return Experiment(path=path, name=name, output=out_dir, seeds=tuple(seeds), runs=tuple(runs), scene=scene,
                       sequence=sequence, models=models, pca_floor=floor, frames=frames, figures=figures)
 
@@ -552,7 +559,8 @@ def results_rows(exp: Experiment, summaries: dict) -> list[dict]:
     for r in exp.runs:
         per_seed = summaries.get(r.label, {})
         row = {"label": r.label, "method": r.method, "particles": r.particles, "layers": r.layers,
-               "survival": r.survival, "terms": "+".join(r.terms), "seeds": " ".join(str(s) for s in per_seed),
+               "survival": r.survival, "terms": "+".join(r.terms),
+               "noise_cov": r.noise_cov, "seeds": " ".join(str(s) for s in per_seed),
                "n_seeds": len(per_seed), "complete": all(s.get("complete", False) for s in per_seed.values())}
         for q in _QUANTITIES:
             row[q], row[f"{q}_std"] = _mean_std([s.get(q) for s in per_seed.values()])
@@ -594,11 +602,11 @@ def results_markdown(exp: Experiment, rows: list[dict], summaries: dict, floor: 
     lines += ["Mean ± standard deviation over seeds (sample s.d.; none for one seed). "
               "Errors: mean distance over the 15 joint centres, frames 1.. (frame 0 is the "
               "ground-truth start); lost: error > 150 mm; frames/s: filter time only.", "",
-              "| run | method | particles x layers | weighting terms | seeds | mean error (mm) | max error (mm) "
-              "| lost frames | activity accuracy (%) | frames/s |",
-              "|---|---|---|---|---|---|---|---|---|---|"]
+              "| run | method | particles x layers | weighting terms | P | seeds | mean error (mm) "
+              "| max error (mm) | lost frames | activity accuracy (%) | frames/s |",
+              "|---|---|---|---|---|---|---|---|---|---|---|"]
     for r in rows:
-        lines.append(f"| {r['label']} | {r['method']} | {r['particles']} x {r['layers']} | {r['terms']} "
+        lines.append(f"| {r['label']} | {r['method']} | {r['particles']} x {r['layers']} | {r['terms']} | {r['noise_cov']} "
                      f"| {r['n_seeds']} "
                      f"| {_pm(r['mean_mm'], r['mean_mm_std'], '.1f')} | {_pm(r['max_mm'], r['max_mm_std'], '.1f')} "
                      f"| {_pm(r['lost_frames'], r['lost_frames_std'], '.1f')} "
@@ -722,7 +730,8 @@ def run_experiment(exp: Experiment, fresh: bool = False, progress: bool = True,
         out = run_file(exp, r, seed)
         run_files.setdefault(r.label, {})[seed] = out
         config = RunConfig(method=r.method, particles=r.particles, layers=r.layers, survival=r.survival,
-                           seed=seed, models=str(models_dir) if models_dir else None, terms=r.terms)
+                           seed=seed, models=str(models_dir) if models_dir else None, terms=r.terms,
+                           noise_cov=r.noise_cov)
         head = f"[track {k}/{len(jobs)}] {r.label} ({r.method} {r.particles}x{r.layers}) seed {seed}"
         if not fresh and _reusable(out, asdict(config), seq_path, n, newer):
             _say(progress, f"{head}: reusing {out}")

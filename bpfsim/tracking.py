@@ -30,6 +30,7 @@ import numpy as np
 
 from tracker import body as B
 from tracker.apf import AnnealedPF
+from tracker.dynamics import noise_covariance
 from tracker.weighting import DEFAULT_TERMS, Evidence, check_terms, log_weights
 
 __all__ = ["RunConfig", "RunResult", "track_sequence", "summarise_frames", "activity_accuracy", "LOST_MM"]
@@ -50,6 +51,7 @@ class RunConfig:
     models: str | None = None          # directory of trained activity models
     smooth_s: float = 0.2              # activity-share smoothing window, s
     terms: tuple = DEFAULT_TERMS       # weighting-function error terms (tracker.weighting.TERMS)
+    noise_cov: str = "full"            # structure of the dispersion covariance P: "full" or "diagonal"
 
     def __post_init__(self):
         if self.method not in METHODS:
@@ -60,6 +62,7 @@ class RunConfig:
             raise ValueError(f"survival rate must lie in (0, 1), got {self.survival}")
         # a list (as JSON gives it back) or one name is fine; unknown names are not
         object.__setattr__(self, "terms", check_terms(self.terms))
+        noise_covariance(np.eye(1), self.noise_cov)          # refuses an unknown form
         if self.method == "hmm" and not self.models:
             raise ValueError("method 'hmm' needs trained activity models (--models DIR; see 'bpfsim train')")
 
@@ -169,7 +172,7 @@ def _dynamics(config: RunConfig, sequence, training_P):
     if config.method == "apf":
         from tracker.dynamics import GaussianDynamics
 
-        return GaussianDynamics(training_P)
+        return GaussianDynamics(noise_covariance(training_P, config.noise_cov))
     from bpfsim.training import tracked_subject_mean
     from tracker.activity import ActivityModels, HMMDynamics
 
@@ -180,7 +183,7 @@ def _dynamics(config: RunConfig, sequence, training_P):
         raise ValueError(f"{sequence.path}: the sequence names no MoCap clips, so the subject's "
                          "mean pose for the activity space cannot be found")
     mean = tracked_subject_mean(models, clips)
-    return HMMDynamics.from_models(models, subject_mean=mean)
+    return HMMDynamics.from_models(models, subject_mean=mean, noise_cov=config.noise_cov)
 
 
 def track_sequence(sequence, config: RunConfig, P: np.ndarray | None = None,

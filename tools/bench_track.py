@@ -1,6 +1,7 @@
 """Benchmark the tracker: likelihood evaluations per second and frames per second.
 
     .venv/bin/python tools/bench_track.py [--sequence SEQ.mcap] [--particles 40] [--layers 5]
+                                          [--terms edge,silhouette,coverage]
 
 Without ``--sequence`` it generates ``scenes/walk-s16.toml`` into ``out/``
 first (once).  Prints the median over ``--runs`` runs of: the weighting
@@ -33,23 +34,23 @@ def load(sequence: Path | None):
     return sequence, read_sequence(sequence)
 
 
-def bench_likelihood(seq, n: int, repeats: int = 200) -> float:
+def bench_likelihood(seq, n: int, terms, repeats: int = 200) -> float:
     from tracker.weighting import Evidence, log_weights
 
     rng = np.random.default_rng(0)
     ev = Evidence(seq.cameras, seq.silhouettes[10], seq.edges[10])
     x = seq.gt_config[10] + 0.02 * rng.standard_normal((n, 31))
-    log_weights(seq.body, x, ev)  # compile / warm up
+    log_weights(seq.body, x, ev, terms=terms)  # compile / warm up
     t = time.perf_counter()
     for _ in range(repeats):
-        log_weights(seq.body, x, ev)
+        log_weights(seq.body, x, ev, terms=terms)
     return n * repeats / (time.perf_counter() - t)
 
 
-def bench_run(seq, n: int, layers: int, frames: int, seed: int) -> float:
+def bench_run(seq, n: int, layers: int, frames: int, seed: int, terms) -> float:
     from bpfsim.tracking import RunConfig, track_sequence
 
-    res = track_sequence(seq, RunConfig(method="apf", particles=n, layers=layers, seed=seed), stop=frames)
+    res = track_sequence(seq, RunConfig(method="apf", particles=n, layers=layers, seed=seed, terms=terms), stop=frames)
     return float(np.sum(res.seconds[1:]) and (len(res.seconds) - 1) / np.sum(res.seconds[1:]))
 
 
@@ -60,12 +61,15 @@ def main(argv=None) -> int:
     ap.add_argument("--layers", type=int, default=5)
     ap.add_argument("--frames", type=int, default=120)
     ap.add_argument("--runs", type=int, default=5)
+    ap.add_argument("--terms", default="edge,silhouette", help="weighting terms (tracker.weighting.TERMS)")
     a = ap.parse_args(argv)
+    terms = tuple(a.terms.split(","))
     path, seq = load(a.sequence)
     C = len(seq.cameras)
-    ev = [bench_likelihood(seq, a.particles) for _ in range(a.runs)]
-    fps = [bench_run(seq, a.particles, a.layers, a.frames, seed=s) for s in range(a.runs)]
-    print(f"sequence {path.name}: {C} cameras, {seq.cameras[0].width} x {seq.cameras[0].height} px")
+    ev = [bench_likelihood(seq, a.particles, terms) for _ in range(a.runs)]
+    fps = [bench_run(seq, a.particles, a.layers, a.frames, seed=s, terms=terms) for s in range(a.runs)]
+    print(f"sequence {path.name}: {C} cameras, {seq.cameras[0].width} x {seq.cameras[0].height} px; "
+          f"terms {'+'.join(terms)}")
     print(f"likelihood evaluations/s ({a.particles} particles per call): median {statistics.median(ev):,.0f} "
           f"(runs: {', '.join(f'{v:,.0f}' for v in ev)})")
     print(f"tracking frames/s (APF {a.particles} x {a.layers}, {a.frames} frames): median {statistics.median(fps):.1f} "

@@ -111,7 +111,7 @@ from hmmlearn.hmm import GaussianHMM
 from sklearn.decomposition import PCA
 
 from tracker.body import LIMB_INDEX, N_DOF, OMEGA_INDEX
-from tracker.dynamics import estimate_P
+from tracker.dynamics import estimate_P, noise_covariance
 
 __all__ = [
     "ActivitySpace",
@@ -823,14 +823,17 @@ class HMMDynamics:
     subject_mean : (22,) ndarray, rad
         The *tracked* subject's mean limb vector, from its other clips
         (never the tracked clip); see "Subject means" in the module docs.
+    noise_cov : {"full", "diagonal"}
+        Structure of the omega' covariances (:func:`tracker.dynamics.noise_covariance`).
     """
 
-    def __init__(self, models: ActivityModels, subject_mean):
+    def __init__(self, models: ActivityModels, subject_mean, noise_cov: str = "full"):
         self.models = models
         self.space = models.space
         self.model_names = models.names
         self.subject_mean = _as_vector(subject_mean, N_LIMB, "subject_mean")
-        self.P = np.stack([models.omega_covariance(n) for n in self.model_names])   # (M, 9, 9)
+        self.P = noise_covariance(np.stack([models.omega_covariance(n) for n in self.model_names]),
+                                  noise_cov)                                          # (M, 9, 9)
         self._P_chol = np.linalg.cholesky(0.5 * (self.P + np.swapaxes(self.P, 1, 2)))
         self._log_pi, self._log_A, self._cum_A, self._banks = [], [], [], []
         for h in models.hmms.values():
@@ -844,9 +847,9 @@ class HMMDynamics:
         self._history = None
 
     @classmethod
-    def from_models(cls, models: ActivityModels, subject_mean) -> "HMMDynamics":
-        """Same as ``HMMDynamics(models, subject_mean)``."""
-        return cls(models, subject_mean)
+    def from_models(cls, models: ActivityModels, subject_mean, noise_cov: str = "full") -> "HMMDynamics":
+        """Same as ``HMMDynamics(models, subject_mean, noise_cov)``."""
+        return cls(models, subject_mean, noise_cov)
 
     @property
     def eta(self) -> int:

@@ -23,7 +23,29 @@ from typing import Protocol
 
 import numpy as np
 
-__all__ = ["Dynamics", "GaussianDynamics"]
+__all__ = ["Dynamics", "GaussianDynamics", "NOISE_COVS", "noise_covariance"]
+
+#: structures of the dispersion covariance P (see :func:`noise_covariance`)
+NOISE_COVS = ("full", "diagonal")
+
+
+def noise_covariance(P: np.ndarray, form: str = "full") -> np.ndarray:
+    """The covariance the filter disperses with, from the estimated ``P`` (..., D, D).
+
+    ``"full"`` keeps P as estimated: correlated noise, so the learnt
+    covariance of frame-to-frame changes (a left hip swinging against the
+    right, say) already acts as a weak linear motion model.  ``"diagonal"``
+    keeps only the per-parameter variances: independent noise on each degree
+    of freedom, as in Deutscher, Blake & Reid (CVPR 2000) and PARSEC's
+    ``bodytrack`` (a standard deviation per pose parameter).  Darby et al.
+    only say P is "estimated" from training data.
+    """
+    if form not in NOISE_COVS:
+        raise ValueError(f"unknown noise covariance form {form!r}; choose one of {list(NOISE_COVS)}")
+    P = np.asarray(P, float)
+    if form == "full":
+        return P
+    return np.diagonal(P, axis1=-2, axis2=-1)[..., :, None] * np.eye(P.shape[-1])
 
 
 class Dynamics(Protocol):

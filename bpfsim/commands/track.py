@@ -19,6 +19,9 @@ def add_parser(sub) -> None:
     p.add_argument("--terms", default=None,
                    help="weighting terms, comma-separated, from edge, silhouette, coverage "
                         "(default edge,silhouette: the paper's; coverage adds the bidirectional silhouette term)")
+    p.add_argument("--noise-cov", choices=["full", "diagonal"], default="full",
+                   help="dispersion covariance P: the full estimated matrix (default), or its diagonal "
+                        "(independent noise per degree of freedom, as PARSEC bodytrack)")
     p.add_argument("--seed", type=int, default=None, help="random seed (drawn and recorded if omitted)")
     p.add_argument("--frames", type=int, default=None, help="track only the first N frames")
     p.add_argument("-o", "--output", type=Path, required=True, help="run MCAP to write")
@@ -29,7 +32,7 @@ def add_parser(sub) -> None:
 def run_tracking(sequence_path: Path, output: Path, method: str = "apf", models: Path | None = None,
                  particles: int = 40, layers: int = 5, survival: float = 0.5, seed: int | None = None,
                  frames: int | None = None, quiet: bool = True, sequence=None, config=None,
-                 terms=None) -> dict:
+                 terms=None, noise_cov: str = "full") -> dict:
     """Load -> track -> write; returns the run summary.
 
     ``sequence`` reuses a loaded sequence; ``config`` (a RunConfig) replaces
@@ -45,7 +48,7 @@ def run_tracking(sequence_path: Path, output: Path, method: str = "apf", models:
     if config is None:
         if seed is None:
             seed = int(np.random.SeedSequence().entropy % (2**31))
-        extra = {} if terms is None else {"terms": terms}
+        extra = {"noise_cov": noise_cov} if terms is None else {"terms": terms, "noise_cov": noise_cov}
         config = RunConfig(method=method, particles=particles, layers=layers, survival=survival,
                            seed=seed, models=str(models) if models else None, **extra)
     method, particles, layers, models = config.method, config.particles, config.layers, config.models
@@ -79,6 +82,7 @@ def _model_names(models):
 def run(args) -> int:
     summary = run_tracking(args.sequence, args.output, args.method, args.models, args.particles,
                            args.layers, args.survival, args.seed, args.frames, quiet=args.quiet,
-                           terms=None if args.terms is None else [t.strip() for t in args.terms.split(",") if t.strip()])
+                           terms=None if args.terms is None else [t.strip() for t in args.terms.split(",") if t.strip()],
+                           noise_cov=args.noise_cov)
     print(json.dumps(summary))
     return 0

@@ -75,6 +75,7 @@ label = "apf"
 method = "apf"
 particles = 8
 layers = 2
+noise_cov = "diagonal"
 
 [[run]]
 label = "hmm"
@@ -115,7 +116,8 @@ def test_minimal_file_parses_with_defaults(tmp_path):
     exp = _parse(tmp_path, GOOD)
     assert exp.output == Path("out") / "x" and exp.seeds == (1,) and not exp.needs_models
     r = exp.runs[0]
-    assert (r.method, r.particles, r.layers, r.survival, r.terms) == ("apf", 40, 5, 0.5, ("edge", "silhouette"))
+    assert (r.method, r.particles, r.layers, r.survival, r.terms, r.noise_cov) == \
+        ("apf", 40, 5, 0.5, ("edge", "silhouette"), "full")
     cov = _parse(tmp_path, GOOD + 'terms = ["edge", "silhouette", "coverage"]\n').runs[0]
     assert cov.terms == ("edge", "silhouette", "coverage")
 
@@ -148,6 +150,7 @@ def test_unknown_key_names_file_and_key(tmp_path, text, key):
     (GOOD + "[[run]\n", "not valid TOML"),
     (GOOD + 'terms = ["edge", "shading"]\n', "run[0].terms: must be a non-empty list of names from"),
     (GOOD + "terms = []\n", "run[0].terms: must be a non-empty list"),
+    (GOOD + 'noise_cov = "diag"\n', "run[0].noise_cov: must be one of ['full', 'diagonal'], got 'diag'"),
 ])
 def test_bad_values_name_file_and_key(tmp_path, text, needle):
     with pytest.raises(ValueError) as exc:
@@ -159,8 +162,9 @@ def test_shipped_experiment_files_parse():
     for name, particles in (("fig1-walk", 20), ("fig23-combo", 40)):
         exp = load_experiment(SCENES / f"{name}.toml")
         assert exp.name == name and exp.seeds == (1, 2, 3, 4, 5) and exp.output == Path("out") / name
-        assert [(r.method, r.particles, r.layers) for r in exp.runs] == [("apf", particles, 5), ("hmm", particles, 5)] * 2
-        assert [r.terms[-1] for r in exp.runs] == ["silhouette"] * 2 + ["coverage"] * 2
+        assert [(r.method, r.particles, r.layers) for r in exp.runs] == [("apf", particles, 5), ("hmm", particles, 5)] * 3
+        assert [r.terms[-1] for r in exp.runs] == ["silhouette"] * 4 + ["coverage"] * 2
+        assert [r.noise_cov for r in exp.runs] == ["full"] * 2 + ["diagonal"] * 2 + ["full"] * 2
         assert exp.scene.is_file() and exp.pca_floor
 
 
@@ -178,8 +182,9 @@ def test_results_match_the_run_files(tiny):
         spec = next(r for r in res.experiment.runs if r.label == row["label"])
         for s in (1, 2):          # every setting of the [[run]] reached the tracker
             cfg = read_run(files[s]).run["config"]
-            assert (cfg["method"], cfg["particles"], cfg["layers"], cfg["survival"], tuple(cfg["terms"]), cfg["seed"]) \
-                == (spec.method, spec.particles, spec.layers, spec.survival, spec.terms, s)
+            assert (cfg["method"], cfg["particles"], cfg["layers"], cfg["survival"], tuple(cfg["terms"]),
+                    cfg["noise_cov"], cfg["seed"]) \
+                == (spec.method, spec.particles, spec.layers, spec.survival, spec.terms, spec.noise_cov, s)
         assert all(s["complete"] and s["frames"] == 39 for s in sums)
         for q in ("mean_mm", "max_mm", "lost_frames", "fps") + (("activity_accuracy",) if row["label"] == "hmm" else ()):
             v = np.array([s[q] for s in sums], float)
@@ -192,6 +197,7 @@ def test_results_match_the_run_files(tiny):
             assert f"| {row['label']} | {seed} | 39 | {s['mean_mm']:.1f} | {s['median_mm']:.1f} |" in md
     assert rows[0]["activity_accuracy"] == ""          # plain APF: no classifier
     assert [r["terms"] for r in rows] == ["edge+silhouette", "edge+silhouette+coverage"]
+    assert [r["noise_cov"] for r in rows] == ["diagonal", "full"]
     j = json.loads((out / "results.json").read_text())
     assert j["runs"]["hmm"]["2"]["summary"]["mean_mm"] == summarise(read_run(res.run_files["hmm"][2]))["mean_mm"]
 
@@ -225,7 +231,8 @@ def test_rerun_reuses_everything(tiny, capsys):
     assert main(["experiment", str(path), "--quiet", "--no-figures"]) == 0
     assert [p.stat().st_mtime_ns for p in files] == before
     out = capsys.readouterr().out
-    assert "| apf | apf | 8 x 2 | edge+silhouette | 2 |" in out and "| hmm | hmm | 8 x 2 | edge+silhouette+coverage | 2 |" in out
+    assert "| apf | apf | 8 x 2 | edge+silhouette | diagonal | 2 |" in out \
+        and "| hmm | hmm | 8 x 2 | edge+silhouette+coverage | full | 2 |" in out
     assert "wrote " in out and "results.csv" in out
 
 

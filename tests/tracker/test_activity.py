@@ -296,3 +296,24 @@ def test_tracker_activity_does_not_import_bpfsim():
     code = "import sys, tracker.activity; print(sorted(m for m in sys.modules if m.split('.')[0] == 'bpfsim'))"
     out = subprocess.run([sys.executable, "-c", code], cwd=ROOT, capture_output=True, text=True, check=True)
     assert out.stdout.strip() == "[]"
+
+
+def test_diagonal_noise_covariance_makes_omega_noise_independent(models):
+    """noise_cov="diagonal": omega' noise keeps each DOF's variance, loses the learnt correlations."""
+    from tracker.dynamics import noise_covariance
+
+    full = HMMDynamics(models, mean16(models.space, "16_15"))
+    diag = HMMDynamics(models, mean16(models.space, "16_15"), noise_cov="diagonal")
+    np.testing.assert_allclose(np.diagonal(diag.P, axis1=1, axis2=2), np.diagonal(full.P, axis1=1, axis2=2))
+    off = ~np.eye(9, dtype=bool)
+    assert np.all(diag.P[:, off] == 0) and np.abs(full.P[:, off]).max() > 0
+    # the omega' part of layer-R draws: sample correlations vanish, variances stay
+    x0 = configs("16_15")[0]
+    rng = np.random.default_rng(3)
+    x, lab = diag.initial(x0, 4000, rng)
+    z0 = models.space.to_features(x0[None], mean16(models.space, "16_15"))[0, :9]
+    z = models.space.to_features(diag.disperse(x, lab, 5, 5, 0.5, rng)[0], mean16(models.space, "16_15"))[:, :9]
+    corr = np.corrcoef((z - z0).T)
+    assert np.abs(corr[off]).max() < 0.1
+    with pytest.raises(ValueError, match="unknown noise covariance form 'banded'"):
+        noise_covariance(full.P, "banded")
