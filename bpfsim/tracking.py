@@ -18,6 +18,14 @@ Methods
     trained :class:`tracker.activity.ActivityModels`; the particles' share per
     model, smoothed over the previous 0.2 s, is the activity classifier.
 
+Two settings apply to both methods: ``noise_cov`` -- the dispersion
+covariance as estimated (``"full"``) or only its diagonal (``"diagonal"``,
+independent noise per degree of freedom, as PARSEC's bodytrack; see
+:func:`tracker.dynamics.noise_covariance`) -- and ``terms``, the weighting
+function's error terms (:data:`tracker.weighting.TERMS`; the paper's edge and
+silhouette terms by default, ``"coverage"`` adds the bidirectional silhouette
+term).
+
 The result is a :class:`RunResult`; :mod:`bpfsim.runlog` writes it as MCAP.
 """
 
