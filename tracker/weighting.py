@@ -397,6 +397,24 @@ except ImportError:  # pragma: no cover - numba is a declared dependency
     _nb = None
 
 
+def _axis_and_contour_dir_impl(start, end, centres, n, g, c):
+    """Cone g of particle n: its axis vector and the unit vector e (perpendicular to the
+    axis and to the line of sight from camera c) along which its occluding contours lie."""
+    ax = end[n, g, 0] - start[n, g, 0]
+    ay = end[n, g, 1] - start[n, g, 1]
+    az = end[n, g, 2] - start[n, g, 2]
+    vx = centres[c, 0] - 0.5 * (start[n, g, 0] + end[n, g, 0])
+    vy = centres[c, 1] - 0.5 * (start[n, g, 1] + end[n, g, 1])
+    vz = centres[c, 2] - 0.5 * (start[n, g, 2] + end[n, g, 2])
+    ex = ay * vz - az * vy
+    ey = az * vx - ax * vz
+    ez = ax * vy - ay * vx
+    en = (ex * ex + ey * ey + ez * ez) ** 0.5
+    if en < 1e-12:
+        en = 1e-12
+    return ax, ay, az, ex / en, ey / en, ez / en
+
+
 def _kernel_impl(start, end, radii, centres, R, t, K, dist, max_r2, edge_s, sil_s, sil_u,
                  edge_map, sil_map, lut, H, W, out_edge, out_sil):
     N, S = start.shape[0], start.shape[1]
@@ -408,21 +426,7 @@ def _kernel_impl(start, end, radii, centres, R, t, K, dist, max_r2, edge_s, sil_
             s_sum = 0.0
             s_cnt = 0
             for g in range(S):
-                ax = end[n, g, 0] - start[n, g, 0]
-                ay = end[n, g, 1] - start[n, g, 1]
-                az = end[n, g, 2] - start[n, g, 2]
-                vx = centres[c, 0] - 0.5 * (start[n, g, 0] + end[n, g, 0])
-                vy = centres[c, 1] - 0.5 * (start[n, g, 1] + end[n, g, 1])
-                vz = centres[c, 2] - 0.5 * (start[n, g, 2] + end[n, g, 2])
-                ex = ay * vz - az * vy
-                ey = az * vx - ax * vz
-                ez = ax * vy - ay * vx
-                en = (ex * ex + ey * ey + ez * ez) ** 0.5
-                if en < 1e-12:
-                    en = 1e-12
-                ex /= en
-                ey /= en
-                ez /= en
+                ax, ay, az, ex, ey, ez = _axis_and_contour_dir(start, end, centres, n, g, c)
                 r0 = radii[g, 0]
                 dr = radii[g, 1] - r0
                 for kind in range(2):
@@ -442,6 +446,8 @@ def _kernel_impl(start, end, radii, centres, R, t, K, dist, max_r2, edge_s, sil_
                             px = px0 + ex * rad * u
                             py = py0 + ey * rad * u
                             pz = pz0 + ez * rad * u
+                            # _project inlined by hand: as a call in this innermost loop it
+                            # measured 5-30 % slower (tools/bench_track.py)
                             xc = R[c, 0, 0] * px + R[c, 0, 1] * py + R[c, 0, 2] * pz + t[c, 0]
                             yc = R[c, 1, 0] * px + R[c, 1, 1] * py + R[c, 1, 2] * pz + t[c, 1]
                             zc = R[c, 2, 0] * px + R[c, 2, 1] * py + R[c, 2, 2] * pz + t[c, 2]
@@ -503,21 +509,7 @@ def _coverage_impl(start, end, radii, centres, R, t, K, dist, max_r2, fg_uv, fg_
                 out[n, c] = 0.0
                 continue
             for g in range(S):
-                ax = end[n, g, 0] - start[n, g, 0]
-                ay = end[n, g, 1] - start[n, g, 1]
-                az = end[n, g, 2] - start[n, g, 2]
-                vx = centres[c, 0] - 0.5 * (start[n, g, 0] + end[n, g, 0])
-                vy = centres[c, 1] - 0.5 * (start[n, g, 1] + end[n, g, 1])
-                vz = centres[c, 2] - 0.5 * (start[n, g, 2] + end[n, g, 2])
-                ex = ay * vz - az * vy
-                ey = az * vx - ax * vz
-                ez = ax * vy - ay * vx
-                en = (ex * ex + ey * ey + ez * ez) ** 0.5
-                if en < 1e-12:
-                    en = 1e-12
-                ex /= en
-                ey /= en
-                ez /= en
+                ax, ay, az, ex, ey, ez = _axis_and_contour_dir(start, end, centres, n, g, c)
                 ok = True
                 for k in range(2):
                     ox = start[n, g, 0] if k == 0 else end[n, g, 0]
@@ -580,7 +572,8 @@ def _coverage_impl(start, end, radii, centres, R, t, K, dist, max_r2, fg_uv, fg_
 if _nb is not None:
     _prange = _nb.prange
     _kernel = _nb.njit(parallel=True, cache=True, fastmath=False)(_kernel_impl)
-    _project = _nb.njit(cache=True, fastmath=False)(_project_impl)
+    _project = _nb.njit(cache=True, fastmath=False, inline="always")(_project_impl)
+    _axis_and_contour_dir = _nb.njit(cache=True, fastmath=False, inline="always")(_axis_and_contour_dir_impl)
     _coverage_kernel = _nb.njit(parallel=True, cache=True, fastmath=False)(_coverage_impl)
 else:  # pragma: no cover
     _prange = range
