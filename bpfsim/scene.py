@@ -39,6 +39,10 @@ File format
     width = 656                  # optional: image size, px; K is scaled from the rig's own size
     height = 490
     cameras = 4                  # optional: use the rig's first N cameras (default all)
+    hfov_deg = 60.0              # optional, presets only: any field of bpfsim.rig.RigSpec reshapes
+    radius_m = 4.5               #   the preset's ring of cameras (n_cameras, radius_m,
+                                 #   mount_height_m, target_height_m, hfov_deg, k1, k2,
+                                 #   azimuth0_deg, centre_xy, area_m); see bpfsim/rig.py
 
     [degradations]               # optional: fields of bpfsim.degrade.Degradations, e.g.
     noise_sigma = 2.0            #   pixel noise, grey levels
@@ -79,6 +83,7 @@ from __future__ import annotations
 
 import dataclasses
 import math
+import re
 import tomllib
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -86,12 +91,16 @@ from typing import Any
 
 import numpy as np
 
-__all__ = ["SceneError", "ClipSpec", "SpliceSpec", "PlacementSpec", "RigSpec", "RenderSpec",
+__all__ = ["SceneError", "ClipSpec", "SpliceSpec", "PlacementSpec", "CameraSpec", "RenderSpec",
            "SceneSpec", "Motion", "load_scene", "parse_scene", "build_motion", "build_cameras",
            "scale_camera", "RIG_PRESETS", "RENDER_BACKENDS", "MAX_IMAGE_SIZE"]
 
-#: rig presets: name -> function in :mod:`bpfsim.rig` taking ``width=, height=``
+#: rig presets: name -> function in :mod:`bpfsim.rig` taking ``width=, height=`` and
+#: any other :class:`bpfsim.rig.RigSpec` field
 RIG_PRESETS = {"humaneva": "humaneva_rig"}
+#: ``[rig]`` keys that reshape a preset's ring of cameras (fields of :class:`bpfsim.rig.RigSpec`)
+RIG_GEOMETRY_KEYS = ("n_cameras", "radius_m", "mount_height_m", "target_height_m", "hfov_deg", "k1", "k2",
+                     "azimuth0_deg", "centre_xy", "area_m")
 #: renderer backends accepted by ``render.backend``
 RENDER_BACKENDS = ("pyrender", "fake")
 #: largest accepted image side, px
@@ -166,8 +175,8 @@ class PlacementSpec:
 
 
 @dataclass(frozen=True)
-class RigSpec:
-    """``[rig]``: the cameras.
+class CameraSpec:
+    """``[rig]``: the cameras (the ring itself is :class:`bpfsim.rig.RigSpec`).
 
     Attributes
     ----------
@@ -179,6 +188,8 @@ class RigSpec:
         Image size, px (already resolved to the rig's own size when omitted).
     cameras : int
         Number of cameras used: the rig's first ``cameras``.
+    geometry : dict
+        :data:`RIG_GEOMETRY_KEYS` the scene sets for its preset (empty: the preset as it is).
     """
 
     preset: str | None
@@ -186,6 +197,7 @@ class RigSpec:
     width: int
     height: int
     cameras: int
+    geometry: dict = field(default_factory=dict)
 
 
 @dataclass(frozen=True)
@@ -213,7 +225,7 @@ class SceneSpec:
     clips : tuple of ClipSpec
     splice : SpliceSpec
     placement : PlacementSpec
-    rig : RigSpec
+    rig : CameraSpec
     degradations : bpfsim.degrade.Degradations
     render : RenderSpec
     """
@@ -223,7 +235,7 @@ class SceneSpec:
     name: str
     seed: int
     clips: tuple[ClipSpec, ...]
-    rig: RigSpec
+    rig: CameraSpec
     degradations: Any
     fps: float = 60.0
     splice: SpliceSpec = SpliceSpec()
@@ -407,24 +419,40 @@ def _parse_clips(path: Path, raw) -> tuple[ClipSpec, ...]:
     return tuple(out)
 
 
-def _rig_cameras(preset: str | None, calibration: Path | None, width=None, height=None) -> list:
-    """The rig's own cameras (preset at the given size, or the calibration file's)."""
+def _rig_cameras(preset: str | None, calibration: Path | None, width=None, height=None,
+                 geometry: dict | None = None) -> list:
+    """The rig's own cameras (preset at the given size and geometry, or the calibration file's)."""
     if preset is not None:
         from bpfsim import rig as rig_module
 
         make = getattr(rig_module, RIG_PRESETS[preset])
         kw = {} if width is None else {"width": width, "height": height}
-        return list(make(**kw))
+        return list(make(**kw, **(geometry or {})))
     from bpfsim.calib import load_calibration
 
     return list(load_calibration(calibration))
 
 
-def _parse_rig(t: _Table) -> RigSpec:
-    t.check_keys({"preset", "calibration", "width", "height", "cameras"})
+def _rig_error(t: _Table, exc: ValueError, fallback: str, geometry: dict) -> SceneError:
+    """A bpfsim.rig error ("rig.KEY: what", or "rig: what" about the ring as a whole) as a scene
+    error on that key, or on the first geometry key the scene sets."""
+    msg = str(exc)
+    m = re.match(r"rig\.(\w+)(?:/\w+)?:\s*(.*)", msg, re.S)
+    if m and m.group(1) in RIG_GEOMETRY_KEYS:
+        return t.error(m.group(1), m.group(2))
+    if msg.startswith("rig: "):
+        return t.error(next(iter(geometry), fallback), msg[len("rig: "):])
+    return t.error(fallback, msg)
+
+
+def _parse_rig(t: _Table) -> CameraSpec:
+    t.check_keys({"preset", "calibration", "width", "height", "cameras", *RIG_GEOMETRY_KEYS})
     has_p, has_c = "preset" in t.data, "calibration" in t.data
     if has_p and has_c:
         raise t.error("calibration", "give either rig.preset or rig.calibration, not both")
+    geometry = {k: t.data[k] for k in RIG_GEOMETRY_KEYS if k in t.data}
+    if has_c and geometry:
+        raise t.error(next(iter(geometry)), "reshapes a preset's cameras; a calibration file fixes them")
     preset = calibration = None
     if has_c:
         rel = t.get("calibration", str, check=lambda s: s.strip() != "", need="a non-empty path string")
@@ -440,9 +468,9 @@ def _parse_rig(t: _Table) -> RigSpec:
     if (width is None) != (height is None):
         raise t.error("height" if height is None else "width", "give rig.width and rig.height together")
     try:
-        own = _rig_cameras(preset, calibration)
-    except ValueError as exc:
-        raise t.error("calibration" if calibration else "preset", str(exc)) from None
+        own = _rig_cameras(preset, calibration, geometry=geometry)
+    except (TypeError, ValueError) as exc:
+        raise _rig_error(t, exc, "calibration" if calibration else "preset", geometry) from None
     if not own:
         raise t.error("calibration" if calibration else "preset", "the rig has no cameras")
     if width is None:
@@ -455,10 +483,16 @@ def _parse_rig(t: _Table) -> RigSpec:
         if abs(sx - sy) > 0.01 * max(sx, sy):
             raise t.error("width", f"{width} x {height} changes the aspect ratio of camera {cam.name!r} "
                                    f"({cam.width} x {cam.height}); pixels would not stay square")
-    return RigSpec(preset=preset, calibration=calibration, width=width, height=height, cameras=cameras)
+    if geometry:
+        try:      # the chosen size must work with the geometry too (e.g. the target in view)
+            _rig_cameras(preset, None, width, height, geometry)
+        except ValueError as exc:
+            raise _rig_error(t, exc, "width", geometry) from None
+    return CameraSpec(preset=preset, calibration=calibration, width=width, height=height, cameras=cameras,
+                      geometry=geometry)
 
 
-def _parse_degradations(t: _Table, rig: RigSpec):
+def _parse_degradations(t: _Table, rig: CameraSpec):
     from bpfsim.degrade import Degradations, drop_cameras
 
     t.check_keys({f.name for f in dataclasses.fields(Degradations) if f.init})
@@ -636,7 +670,7 @@ def scale_camera(cam, width: int, height: int):
     return dataclasses.replace(cam, K=K, width=int(width), height=int(height))
 
 
-def build_cameras(rig: RigSpec) -> list:
+def build_cameras(rig: CameraSpec) -> list:
     """The scene's cameras: the rig's first ``rig.cameras`` at ``rig.width x rig.height``.
 
     Presets are built at the requested size; calibration files are scaled with
@@ -647,7 +681,7 @@ def build_cameras(rig: RigSpec) -> list:
     list of tracker.camera.Camera
     """
     if rig.preset is not None:
-        cams = _rig_cameras(rig.preset, None, rig.width, rig.height)
+        cams = _rig_cameras(rig.preset, None, rig.width, rig.height, rig.geometry)
     else:
         cams = _rig_cameras(None, rig.calibration)
     return [scale_camera(c, rig.width, rig.height) for c in cams[:rig.cameras]]

@@ -131,6 +131,13 @@ def test_relative_clip_path_resolves_against_scene_file(tmp_path):
     ("[rig]\ncalibration = 'nowhere.json'\n", "rig.calibration"),
     ("[degradations]\ndrop_cameras = ['C9']\n", "degradations.drop_cameras"),
     ("[degradations]\ndrop_random = 4\n", "degradations.drop_random"),
+    ("[rig]\nhfov_deg = 200.0\n", "rig.hfov_deg"),
+    ("[rig]\nhfov_deg = 'wide'\n", "rig.hfov_deg"),
+    ("[rig]\nk1 = 0.9\n", "rig.k1"),
+    ("[rig]\ncentre_xy = [1.0]\n", "rig.centre_xy"),
+    ("[rig]\nn_cameras = 0\n", "rig.n_cameras"),
+    ("[rig]\nradius_m = 1.0\n", "rig.radius_m"),             # cameras inside the capture area
+    ("[rig]\nn_cameras = 3\ncameras = 4\n", "rig.cameras"),
 ])
 def test_impossible_camera_names_key(tmp_path, extra, key):
     msg = error_of(scene_text(extra), tmp_path)
@@ -154,6 +161,35 @@ def test_calibration_rig(tmp_path):
         assert (c.width, c.height) == (328, 245)
         np.testing.assert_allclose(c.K, r.K, atol=1e-9)
         np.testing.assert_array_equal(c.R, r.R)
+
+
+def test_preset_geometry_from_the_scene(tmp_path):
+    """[rig] keys of bpfsim.rig.RigSpec reshape the preset: here a wider, higher ring of 6 cameras."""
+    from bpfsim.rig import RigSpec, humaneva_rig
+
+    p = tmp_path / "six.toml"
+    p.write_text(scene_text("[rig]\nn_cameras = 6\nradius_m = 5.5\nmount_height_m = 3.0\nhfov_deg = 50.0\n"
+                            "width = 328\nheight = 245\ncameras = 5\n"))
+    spec = load_scene(p)
+    assert spec.rig.geometry == {"n_cameras": 6, "radius_m": 5.5, "mount_height_m": 3.0, "hfov_deg": 50.0}
+    cams = build_cameras(spec.rig)
+    assert [c.name for c in cams] == ["C1", "C2", "C3", "C4", "C5"]
+    f = RigSpec(width=328, height=245, hfov_deg=50.0).focal_px
+    for c in cams:
+        np.testing.assert_allclose(c.K[0, 0], f)
+        np.testing.assert_allclose(np.hypot(*c.centre[:2]), 5.5)
+        np.testing.assert_allclose(c.centre[2], 3.0)
+    assert spec.to_dict()["rig"]["geometry"]["hfov_deg"] == 50.0      # recorded in the sequence
+    # no geometry: exactly the preset
+    plain = load_scene(SCENES / "walk-s16.toml")
+    assert plain.rig.geometry == {}
+    np.testing.assert_array_equal(build_cameras(plain.rig)[0].K, humaneva_rig()[0].K)
+    # a calibration file fixes its cameras: geometry keys are refused
+    from bpfsim.calib import save_calibration
+
+    save_calibration(humaneva_rig()[:2], tmp_path / "calib.json")
+    msg = error_of(scene_text("[rig]\ncalibration = 'calib.json'\nhfov_deg = 50.0\n"), tmp_path)
+    assert ": rig.hfov_deg: " in msg and "calibration file" in msg
 
 
 def test_scale_camera_keeps_projection():
