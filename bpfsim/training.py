@@ -13,7 +13,17 @@ clips bundled in ``scenes/cmu``:
   is which activity, and the default training set;
 * :func:`held_out_subject_mean` -- the *tracked* subject's mean limb vector from
   its other clips (never the tracked clip itself);
-* :func:`default_dispersion` -- the plain-APF covariance ``P`` (31, 31).
+* :func:`default_dispersion` -- the plain-APF covariance ``P`` (31, 31), cached
+  on disk (below).
+
+Cache
+-----
+Estimating the default ``P`` reads and fits some forty clips (about 6 s), so
+the result is kept in ``$BPF_CACHE`` (default ``$XDG_CACHE_HOME/bpf``, i.e.
+``~/.cache/bpf``) under a key that hashes the clip files' contents, the frame
+rate and the source of the code that computes it; change any of them and it
+is computed afresh.  ``BPF_CACHE=off`` disables it; an unwritable cache is
+skipped silently.
 
 Default training set
 --------------------
@@ -29,6 +39,9 @@ would add no subject variety; train a third model with
 from __future__ import annotations
 
 import glob
+import hashlib
+import io
+import os
 from pathlib import Path
 from typing import Callable
 
@@ -247,5 +260,47 @@ def default_dispersion(models_dir=None, scenes_dir=DEFAULT_SCENES, fps: float = 
     from bpfsim.bodyfit import clip_configurations
     from tracker.dynamics import estimate_P
 
-    paths = [p for ps in default_training_set(scenes_dir).values() for p in ps]
-    return estimate_P([clip_configurations(load_training_clip(p, fps)) for p in paths])
+    paths = [Path(p) for ps in default_training_set(scenes_dir).values() for p in ps]
+    return cached_array("default-P", paths, f"fps={float(fps)!r}",
+                        lambda: estimate_P([clip_configurations(load_training_clip(p, fps)) for p in paths]))
+
+
+def cache_dir() -> Path | None:
+    """Where :func:`cached_array` keeps results (see "Cache"), or None when disabled."""
+    env = os.environ.get("BPF_CACHE")
+    if env is not None:
+        return None if env.strip().lower() in ("", "off", "0", "no") else Path(env)
+    return Path(os.environ.get("XDG_CACHE_HOME") or Path.home() / ".cache") / "bpf"
+
+
+def cached_array(name: str, inputs, settings: str, compute: Callable[[], np.ndarray]) -> np.ndarray:
+    """``compute()``, or its result from the disk cache when ``inputs`` (files), ``settings``
+    and the code that computes it are unchanged."""
+    import bpfsim.bodyfit
+    import bpfsim.mocap
+    import tracker.dynamics
+
+    d = cache_dir()
+    if d is None:
+        return compute()
+    h = hashlib.sha256(settings.encode())
+    code = [Path(__file__), Path(tracker.dynamics.__file__), Path(bpfsim.bodyfit.__file__)]
+    code += sorted(Path(bpfsim.mocap.__file__).parent.glob("*.py"))
+    for p in list(code) + list(inputs):
+        h.update(Path(p).name.encode())
+        h.update(Path(p).read_bytes())
+    path = d / f"{name}-{h.hexdigest()[:24]}.npy"
+    try:
+        return np.load(path, allow_pickle=False)
+    except (OSError, ValueError):
+        pass
+    value = np.asarray(compute())
+    try:
+        from bpfsim.fileio import write_bytes_atomic
+
+        buf = io.BytesIO()
+        np.save(buf, value, allow_pickle=False)
+        write_bytes_atomic(path, buf.getvalue())
+    except OSError:
+        pass
+    return value
