@@ -3,7 +3,12 @@
 After Deutscher & Reid (2005) and PARSEC's ``bodytrack`` (``TrackingModel::
 CreateEdgeMap``), with OpenCV:
 
-1. **Grey image** from the RGB image (ITU-R 601 weights, ``cv2.COLOR_RGB2GRAY``).
+1. **Grey image** from the RGB image (ITU-R 601 weights, ``cv2.COLOR_RGB2GRAY``),
+   optionally smoothed by a Gaussian of ``pre_blur`` px first (default 0: none,
+   as bodytrack).  Real cameras are noisy: grey-level noise of standard
+   deviation ``s`` gives Sobel/8 gradients of about ``0.6 s`` per axis, so from
+   ``s ~ 8`` the threshold below fires on noise all over the image and the map
+   saturates; a pre-blur of 1-1.5 px removes most of it and keeps the edges.
 2. **Gradient**: 3 x 3 Sobel derivatives divided by 8, so ``gx, gy`` are in
    grey levels per pixel (a step of ``c`` grey levels gives ``|g| = c / 2``
    on the two pixels either side of it).
@@ -36,11 +41,15 @@ from __future__ import annotations
 
 import functools
 import math
+from dataclasses import asdict, dataclass
 
 import cv2
 import numpy as np
 
-__all__ = ["EDGE_THRESHOLD", "EDGE_SIGMA", "EDGE_KSIZE", "edge_kernel", "edge_map", "silhouette_and_edges"]
+from bpfsim.tables import dataclass_from_table
+
+__all__ = ["EDGE_THRESHOLD", "EDGE_SIGMA", "EDGE_KSIZE", "EvidenceSpec", "edge_kernel", "edge_map",
+           "silhouette_and_edges"]
 
 #: default binarisation threshold on ``gx^2 + gy^2`` (grey levels per pixel, squared)
 EDGE_THRESHOLD = 16.0
@@ -79,7 +88,57 @@ def _check_threshold(threshold) -> float:
     return float(threshold)
 
 
-def _edge_map_one(grey: np.ndarray, thr8: float, kernel: np.ndarray, gain: float) -> np.ndarray:
+@dataclass(frozen=True)
+class EvidenceSpec:
+    """How a sequence's edge maps are made (a scene file's ``[evidence]`` table).
+
+    Attributes
+    ----------
+    threshold : float
+        Binarisation threshold on ``gx^2 + gy^2`` (grey levels per px, squared).
+    sigma : float
+        Gaussian smoothing of the binary map, px.
+    ksize : int
+        Its number of taps (odd, >= 3).
+    pre_blur : float
+        Gaussian smoothing of the grey image before the gradient, px (0: none).
+    """
+
+    threshold: float = EDGE_THRESHOLD
+    sigma: float = EDGE_SIGMA
+    ksize: int = EDGE_KSIZE
+    pre_blur: float = 0.0
+
+    def __post_init__(self):
+        for key in ("threshold", "sigma", "pre_blur"):
+            v = getattr(self, key)
+            if isinstance(v, bool) or not isinstance(v, (int, float)) or not math.isfinite(v):
+                raise ValueError(f"evidence.{key}: expected a finite number, got {v!r}")
+            object.__setattr__(self, key, float(v))
+        if self.threshold <= 0:
+            raise ValueError(f"evidence.threshold: must be positive, got {self.threshold}")
+        if self.sigma <= 0:
+            raise ValueError(f"evidence.sigma: must be a positive number of pixels, got {self.sigma}")
+        k = self.ksize
+        if isinstance(k, bool) or not isinstance(k, int) or k < 3 or k % 2 == 0:
+            raise ValueError(f"evidence.ksize: must be an odd integer >= 3, got {k!r}")
+        if self.pre_blur < 0:
+            raise ValueError(f"evidence.pre_blur: must be >= 0 px, got {self.pre_blur}")
+
+    @classmethod
+    def from_dict(cls, d, source: str = "evidence") -> "EvidenceSpec":
+        """From a scene file's table; unknown keys and bad values are errors naming the key."""
+        return dataclass_from_table(cls, d, source, "evidence keys", "evidence")
+
+    def kwargs(self) -> dict:
+        """Keyword arguments of :func:`edge_map` / :func:`silhouette_and_edges`."""
+        return asdict(self)
+
+
+def _edge_map_one(grey: np.ndarray, thr8: float, kernel: np.ndarray, gain: float,
+                  pre_blur: float = 0.0) -> np.ndarray:
+    if pre_blur > 0:
+        grey = cv2.GaussianBlur(grey, (0, 0), pre_blur, borderType=cv2.BORDER_REPLICATE)
     gx = cv2.Sobel(grey, cv2.CV_32F, 1, 0, ksize=3)
     gy = cv2.Sobel(grey, cv2.CV_32F, 0, 1, ksize=3)
     # (gx/8)^2 + (gy/8)^2 >= thr  <=>  gx^2 + gy^2 >= 64 thr ; kept as float 0/1
@@ -92,13 +151,13 @@ def _edge_map_one(grey: np.ndarray, thr8: float, kernel: np.ndarray, gain: float
 
 
 def edge_map(image: np.ndarray, *, threshold: float = EDGE_THRESHOLD, sigma: float = EDGE_SIGMA,
-             ksize: int | None = None) -> np.ndarray:
+             ksize: int | None = None, pre_blur: float = 0.0) -> np.ndarray:
     """Smoothed, binarised gradient-magnitude map (steps 1-5 of the module docs).
 
     Parameters
     ----------
     image : (H, W, 3) or (C, H, W, 3) uint8 RGB, or (H, W) / (C, H, W) uint8 grey
-    threshold, sigma, ksize
+    threshold, sigma, ksize, pre_blur
         See the module docs.
 
     Returns
@@ -110,19 +169,22 @@ def edge_map(image: np.ndarray, *, threshold: float = EDGE_THRESHOLD, sigma: flo
         raise ValueError(f"edge map: image must be uint8, got {image.dtype}")
     thr8 = math.sqrt(64.0 * _check_threshold(threshold))
     kernel, gain = edge_kernel(float(sigma), ksize)
+    if not (isinstance(pre_blur, (int, float)) and math.isfinite(pre_blur) and pre_blur >= 0):
+        raise ValueError(f"edge map: pre_blur must be a number of pixels >= 0, got {pre_blur!r}")
+    one = lambda grey: _edge_map_one(grey, thr8, kernel, gain, float(pre_blur))   # noqa: E731
     if image.ndim == 3 and image.shape[-1] == 3:
-        return _edge_map_one(cv2.cvtColor(image, cv2.COLOR_RGB2GRAY), thr8, kernel, gain)
+        return one(cv2.cvtColor(image, cv2.COLOR_RGB2GRAY))
     if image.ndim == 2:
-        return _edge_map_one(image, thr8, kernel, gain)
+        return one(image)
     if image.ndim == 4 and image.shape[-1] == 3:
-        return np.stack([_edge_map_one(cv2.cvtColor(im, cv2.COLOR_RGB2GRAY), thr8, kernel, gain)
-                         for im in image])
+        return np.stack([one(cv2.cvtColor(im, cv2.COLOR_RGB2GRAY)) for im in image])
     raise ValueError(f"edge map: image must be (H, W, 3), (C, H, W, 3), (H, W) or (C, H, W)... "
                      f"got shape {image.shape}")
 
 
 def silhouette_and_edges(image: np.ndarray, silhouette: np.ndarray, *, threshold: float = EDGE_THRESHOLD,
-                         sigma: float = EDGE_SIGMA, ksize: int | None = None) -> tuple[np.ndarray, np.ndarray]:
+                         sigma: float = EDGE_SIGMA, ksize: int | None = None,
+                         pre_blur: float = 0.0) -> tuple[np.ndarray, np.ndarray]:
     """Foreground map and edge map of one camera's frame (or of C cameras at once).
 
     Parameters
@@ -131,9 +193,10 @@ def silhouette_and_edges(image: np.ndarray, silhouette: np.ndarray, *, threshold
         RGB image.
     silhouette : (H, W) or (C, H, W) bool
         Foreground mask (True = body); any non-zero value counts as True.
-    threshold, sigma, ksize
+    threshold, sigma, ksize, pre_blur
         Edge-map parameters (see the module docs): binarisation threshold on
-        ``gx^2 + gy^2`` (default 16), Gaussian sigma px (default 4), taps.
+        ``gx^2 + gy^2`` (default 16), Gaussian sigma px (default 4), taps,
+        Gaussian pre-smoothing of the grey image px (default 0: none).
 
     Returns
     -------
@@ -156,4 +219,4 @@ def silhouette_and_edges(image: np.ndarray, silhouette: np.ndarray, *, threshold
         raise ValueError(f"silhouette_and_edges: silhouette shape {silhouette.shape} does not match "
                          f"image shape {image.shape}")
     sil = np.where(silhouette.astype(bool), np.uint8(255), np.uint8(0))
-    return sil, edge_map(image, threshold=threshold, sigma=sigma, ksize=ksize)
+    return sil, edge_map(image, threshold=threshold, sigma=sigma, ksize=ksize, pre_blur=pre_blur)

@@ -10,7 +10,8 @@ The pipeline, in named stages (each one a replaceable piece):
    (a GL context belongs to its thread).
 3. **degrade** -- :func:`bpfsim.degrade.apply_degradations` with the frame's own
    generator (below).
-4. **evidence** -- :func:`bpfsim.evidence.silhouette_and_edges`.
+4. **evidence** -- :func:`bpfsim.evidence.silhouette_and_edges` with the scene's
+   ``[evidence]`` settings (:class:`bpfsim.evidence.EvidenceSpec`).
 5. **encode** -- PNG (:func:`bpfsim.seqio.encode_frame`).
 6. **write** -- :class:`bpfsim.seqio.SequenceWriter`, in frame order, atomically: an
    exception anywhere (including in the renderer) leaves no output file and no
@@ -116,7 +117,7 @@ def prepare(spec) -> Prepared:
     return Prepared(motion=motion, cameras=cameras, frame_rngs=rng.spawn(motion.n_frames))
 
 
-def _post(frame: dict, cameras, joints_model, deg, rng, stats: GenerateStats):
+def _post(frame: dict, cameras, joints_model, deg, rng, stats: GenerateStats, evidence=None):
     """Stages 3-5 for one frame (runs in a worker thread)."""
     from bpfsim.degrade import apply_degradations
     from bpfsim.evidence import silhouette_and_edges
@@ -126,7 +127,7 @@ def _post(frame: dict, cameras, joints_model, deg, rng, stats: GenerateStats):
     if deg.active:
         frame = apply_degradations(frame, cameras, joints_model, deg, rng)
     t1 = time.perf_counter()
-    sil, edges = silhouette_and_edges(frame["image"], frame["silhouette"])
+    sil, edges = silhouette_and_edges(frame["image"], frame["silhouette"], **(evidence.kwargs() if evidence else {}))
     t2 = time.perf_counter()
     enc = encode_frame(frame["image"], sil, edges)
     t3 = time.perf_counter()
@@ -238,9 +239,10 @@ def generate(spec, out_path, *, frames: int | None = None, renderer=None, worker
                 stats.add("render", time.perf_counter() - tr)
                 jm = None if model_joints is None else model_joints[f]
                 if workers:
-                    pending.append((f, pool.submit(_post, frame, cameras, jm, deg, prep.frame_rngs[f], stats)))
+                    pending.append((f, pool.submit(_post, frame, cameras, jm, deg, prep.frame_rngs[f], stats,
+                                                          spec.evidence)))
                 else:
-                    pending.append((f, _Done(_post(frame, cameras, jm, deg, prep.frame_rngs[f], stats))))
+                    pending.append((f, _Done(_post(frame, cameras, jm, deg, prep.frame_rngs[f], stats, spec.evidence))))
                 while len(pending) > workers:
                     write_oldest()
             while pending:

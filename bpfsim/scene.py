@@ -51,6 +51,10 @@ File format
     [degradations.occluder]      #   a static box in the capture area
     centre_xy = [1.0, 0.5]
 
+    [evidence]                   # optional: fields of bpfsim.evidence.EvidenceSpec, e.g.
+    pre_blur = 1.5               #   Gaussian pre-smoothing of the grey image, px (default 0)
+    threshold = 16.0             #   edge threshold on gx^2 + gy^2 (default: bodytrack's 16)
+
     [render]
     backend = "pyrender"         # "pyrender" (OSMesa) or "fake" (cv2, no OpenGL)
 
@@ -227,6 +231,7 @@ class SceneSpec:
     placement : PlacementSpec
     rig : CameraSpec
     degradations : bpfsim.degrade.Degradations
+    evidence : bpfsim.evidence.EvidenceSpec
     render : RenderSpec
     """
 
@@ -237,6 +242,7 @@ class SceneSpec:
     clips: tuple[ClipSpec, ...]
     rig: CameraSpec
     degradations: Any
+    evidence: Any
     fps: float = 60.0
     splice: SpliceSpec = SpliceSpec()
     placement: PlacementSpec = PlacementSpec()
@@ -356,7 +362,8 @@ def parse_scene(text: str, path) -> SceneSpec:
     except tomllib.TOMLDecodeError as exc:
         raise SceneError(path, "", f"invalid TOML: {exc}") from None
     top = _Table(path, "", data)
-    top.check_keys({"name", "seed", "fps", "clip", "splice", "placement", "rig", "degradations", "render"})
+    top.check_keys({"name", "seed", "fps", "clip", "splice", "placement", "rig", "degradations", "evidence",
+                    "render"})
     name = top.get("name", str, check=lambda s: s.strip() != "", need="a non-empty string")
     seed = top.get("seed", int, check=lambda s: s >= 0, need="an integer >= 0")
     fps = top.get("fps", float, SceneSpec.fps, check=lambda f: 0 < f <= 1000, need="a number in (0, 1000]")
@@ -375,6 +382,7 @@ def parse_scene(text: str, path) -> SceneSpec:
 
     rig = _parse_rig(top.sub("rig"))
     degradations = _parse_degradations(top.sub("degradations"), rig)
+    evidence = _parse_evidence(top.sub("evidence"))
 
     rd = top.sub("render")
     rd.check_keys({"backend"})
@@ -382,7 +390,7 @@ def parse_scene(text: str, path) -> SceneSpec:
                                need=" or ".join(repr(b) for b in RENDER_BACKENDS)))
 
     return SceneSpec(path=path, text=text, name=name, seed=seed, fps=fps, clips=clips, splice=splice_spec,
-                     placement=placement, rig=rig, degradations=degradations, render=render)
+                     placement=placement, rig=rig, degradations=degradations, evidence=evidence, render=render)
 
 
 def _parse_clips(path: Path, raw) -> tuple[ClipSpec, ...]:
@@ -508,6 +516,15 @@ def _parse_degradations(t: _Table, rig: CameraSpec):
             key = "drop_random" if "random" in str(exc) and deg.drop_random else "drop_cameras"
             raise t.error(key, f"{exc} (rig cameras: {', '.join(c.name for c in cams)})") from None
     return deg
+
+
+def _parse_evidence(t: _Table):
+    from bpfsim.evidence import EvidenceSpec
+
+    try:
+        return EvidenceSpec.from_dict(dict(t.data), source=t.prefix)
+    except ValueError as exc:  # "evidence.KEY: what"
+        raise SceneError(t.path, "", str(exc)) from None
 
 
 # ---------------------------------------------------------------------------- motion

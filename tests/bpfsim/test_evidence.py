@@ -8,7 +8,7 @@ import pytest
 
 from bpfsim.degrade import (Degradations, Occluder, add_pixel_noise, apply_degradations, drop_cameras,
                             occluder_depth, paint_occluder, shadow_blob, silhouette_holes, spurious_blobs)
-from bpfsim.evidence import edge_kernel, edge_map, silhouette_and_edges
+from bpfsim.evidence import EvidenceSpec, edge_kernel, edge_map, silhouette_and_edges
 from bpfsim.render import BACKGROUND, FakeRenderer
 from bpfsim.rig import humaneva_rig
 from tests.conftest import standing_body
@@ -88,6 +88,42 @@ def test_evidence_input_errors(frame):
         silhouette_and_edges(out["image"].astype(float), out["silhouette"])
     with pytest.raises(ValueError, match="threshold"):
         edge_map(out["image"][0], threshold=-1.0)
+
+
+def test_pre_blur_keeps_the_body_edges_in_camera_noise(frame):
+    """Pixel noise of 12 grey levels saturates bodytrack's edge map; a 1.5 px pre-blur clears it."""
+    _, _, cams, out = frame
+    noisy = add_pixel_noise(out["image"], 12.0, np.random.default_rng(4))
+    far_share, on_edges = {}, {}
+    for blur in (0.0, 1.5):
+        edges = edge_map(noisy, pre_blur=blur)
+        fars, ons = [], []
+        for c in range(len(cams)):
+            b, dist = boundary_and_distance(out["silhouette"][c])
+            far = (~out["silhouette"][c]) & (dist > 10)
+            fars.append(np.mean(edges[c][far] >= 128))
+            ons.append(np.median(edges[c][b]))
+        far_share[blur], on_edges[blur] = np.mean(fars), np.min(ons)
+    assert far_share[0.0] > 0.5, far_share              # edges everywhere: the map says nothing
+    assert far_share[1.5] < 0.05, far_share
+    assert on_edges[1.5] >= 200, on_edges               # the body's outline survives
+    clean = edge_map(out["image"], pre_blur=1.5)
+    assert np.array_equal(edge_map(out["image"]), edge_map(out["image"], pre_blur=0.0))
+    assert not np.array_equal(clean, edge_map(out["image"]))
+    with pytest.raises(ValueError, match="pre_blur"):
+        edge_map(out["image"][0], pre_blur=-1.0)
+
+
+def test_evidence_settings_from_scene_tables():
+    spec = EvidenceSpec.from_dict({"pre_blur": 1.5, "threshold": 20}, source="scene.toml: evidence")
+    assert spec == EvidenceSpec(threshold=20.0, pre_blur=1.5) and spec.kwargs()["sigma"] == 4.0
+    for table, words in (({"preblur": 1}, "scene.toml: evidence.preblur: unknown key"),
+                         ({"pre_blur": -1}, "scene.toml: evidence.pre_blur: must be >= 0"),
+                         ({"ksize": 6}, "scene.toml: evidence.ksize: must be an odd integer"),
+                         ({"threshold": "high"}, "scene.toml: evidence.threshold: expected a finite number")):
+        with pytest.raises(ValueError) as err:
+            EvidenceSpec.from_dict(table, source="scene.toml: evidence")
+        assert str(err.value).startswith(words), str(err.value)
 
 
 # --------------------------------------------------------------------------- degradations

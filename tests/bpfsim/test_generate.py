@@ -215,3 +215,19 @@ def test_camera_convention_fake(scene):
         # the check has teeth: a mirrored image (a sign error in x) fails it
         frac, n = joints_on_silhouettes(scene, r, step=10, mangle=lambda s: s[:, :, ::-1])
         assert frac < 0.5, frac
+
+
+def test_scene_evidence_settings_shape_the_edge_maps(tmp_path):
+    """[evidence] reaches the generator: the stored edge maps are those of the scene's settings."""
+    from bpfsim.evidence import edge_map
+
+    spec = load_scene(tiny_scene(tmp_path, extra="[evidence]\npre_blur = 1.5\nthreshold = 9.0\n"))
+    assert spec.evidence.pre_blur == 1.5 and spec.evidence.threshold == 9.0
+    seq = read_sequence(generate(spec, tmp_path / "e.mcap", frames=2), load_images=True)
+    for f in range(2):
+        np.testing.assert_array_equal(seq.edges[f], edge_map(seq.images[f], pre_blur=1.5, threshold=9.0))
+        assert not np.array_equal(seq.edges[f], edge_map(seq.images[f]))
+    assert seq.scene["evidence"]["pre_blur"] == 1.5
+    (tmp_path / "bad").mkdir()
+    with pytest.raises(ValueError, match=r"tiny.toml: evidence.sigma: must be a positive"):
+        load_scene(tiny_scene(tmp_path / "bad", extra="[evidence]\nsigma = 0.0\n"))
