@@ -11,8 +11,12 @@ joint centres.
 Methods
 -------
 ``apf``
-    Standard APF in the full 31-D space: Gaussian dispersion with the
-    covariance P of frame-to-frame differences of the training configurations.
+    APF in the full 31-D space: Gaussian dispersion with the covariance P of
+    frame-to-frame differences of the training configurations.  With
+    ``noise_cov="diagonal"`` it is the standard APF of Deutscher et al. and
+    PARSEC's bodytrack (independent noise per degree of freedom), the
+    baseline the paper compares against; the default full P is a stronger
+    variant, its correlations acting as a linear motion model.
 ``hmm``
     The behaviour-based method: HMM synthesis in the activity spaces of a
     trained :class:`tracker.activity.ActivityModels`; the particles' share per
