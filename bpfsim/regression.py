@@ -14,7 +14,9 @@ error far outside them, and the test suite checks that it does.  (Dropping
 the *edge* term does not: on clean synthetic silhouettes the silhouette term
 alone tracks this short walk as well.)
 
-Refresh the baseline after an intended change with::
+The runs (:data:`RUNS`) are the default settings, the paper's standard APF (diagonal
+P) and the HMM method with the coverage term. Refresh the baseline after an
+intended change with::
 
     tools/run python tools/regress_baseline.py
 
@@ -31,11 +33,14 @@ ROOT = Path(__file__).resolve().parents[1]
 SCENE = ROOT / "scenes" / "regress-s16.toml"
 BASELINE = ROOT / "tests" / "baselines" / "regress-s16.json"
 
-#: (label, method, particles, layers, seed) of every run in the check
+#: (label, method, particles, layers, seed, other RunConfig settings) of every run in the check:
+#: the defaults, the paper's standard APF (diagonal P) and the HMM method with the coverage term
 RUNS = (
-    ("apf-40x5-s1", "apf", 40, 5, 1),
-    ("apf-40x5-s2", "apf", 40, 5, 2),
-    ("hmm-40x5-s1", "hmm", 40, 5, 1),
+    ("apf-40x5-s1", "apf", 40, 5, 1, {}),
+    ("apf-40x5-s2", "apf", 40, 5, 2, {}),
+    ("hmm-40x5-s1", "hmm", 40, 5, 1, {}),
+    ("apf-diag-40x5-s1", "apf", 40, 5, 1, {"noise_cov": "diagonal"}),
+    ("hmm-cov-40x5-s1", "hmm", 40, 5, 1, {"terms": ("edge", "silhouette", "coverage")}),
 )
 #: clips of the quick activity models used by the check (subject 16 never)
 MODEL_CLIPS = {"walk": ["35_01", "35_02", "35_03", "35_04", "07_01"], "jog": ["35_17", "35_18", "35_19"]}
@@ -71,9 +76,9 @@ def run_check(sequence, out_dir: Path, models: Path | None = None, **overrides) 
     if models is None and any(m == "hmm" for _, m, *_ in RUNS):
         models = train_check_models(out_dir)
     results = {}
-    for label, method, particles, layers, seed in RUNS:
+    for label, method, particles, layers, seed, settings in RUNS:
         cfg = replace(RunConfig(method=method, particles=particles, layers=layers, seed=seed,
-                                models=str(models) if method == "hmm" else None), **overrides)
+                                models=str(models) if method == "hmm" else None, **settings), **overrides)
         path = out_dir / f"{label}.mcap"
         run_tracking(sequence.path, path, sequence=sequence, config=cfg)
         s = summarise(read_run(path))
