@@ -2,7 +2,11 @@
 
 Walking, then jogging: subject 16 (never trained on) tracked by standard APF
 in the full 31-D space and by the behaviour-based method (HMM dispersion in
-walking and jogging activity spaces), as in the paper's Fig. 2-4.
+walking and jogging activity spaces), as in the paper's Fig. 2-4.  Both use a
+diagonal dispersion covariance P (independent noise per degree of freedom, as
+the standard APF of Deutscher et al. and PARSEC's bodytrack); a third run,
+``apf-full``, is APF with the full matrix P (the ``bpfsim track`` default), a
+stronger baseline whose correlations act as a linear motion model.
 
 Steps, each reusing what is up to date in ``--output`` (``--fresh`` redoes
 them; see :mod:`bpfsim.experiment`, which does the work -- the demo is an
@@ -15,7 +19,7 @@ experiment built in code):
    ``OUTPUT/models``;
 3. **floor** -- the PCA floor of the sequence;
 4. **track** -- APF and HMM runs (``--particles`` x ``--layers``, seed
-   ``--seed``) into ``OUTPUT/runs/{apf,hmm}-seed<seed>.mcap``;
+   ``--seed``) into ``OUTPUT/runs/{apf,hmm,apf-full}-seed<seed>.mcap``;
 5. **results** -- figures in ``OUTPUT/figures`` (error per frame, share of
    particles per model, cones over two cameras), ``results.*``, and the
    summary table: printed, and written as ``OUTPUT/summary.md`` and
@@ -67,7 +71,9 @@ def demo_experiment(output: Path, particles: int = 40, layers: int = 5, seed: in
     scene = DEFAULT_SCENES.parent / "combo-s16.toml"
     if not scene.is_file():
         raise FileNotFoundError(f"{scene}: the demo's scene file is missing")
-    runs = (RunSpec("apf", "apf", particles, layers), RunSpec("hmm", "hmm", particles, layers))
+    runs = (RunSpec("apf", "apf", particles, layers, noise_cov="diagonal"),
+            RunSpec("hmm", "hmm", particles, layers, noise_cov="diagonal"),
+            RunSpec("apf-full", "apf", particles, layers))
     return Experiment(path=Path("bpfsim demo"), name="demo", output=Path(output), seeds=(seed,), runs=runs,
                       scene=scene, models=ModelsSpec(seed=seed), pca_floor=True, frames=frames,
                       figures=FiguresSpec(error_every=1, overlay_every=50))
@@ -104,12 +110,13 @@ def run(args) -> int:
     res = run_experiment(exp, fresh=args.fresh, progress=not args.quiet)
     wall = time.perf_counter() - t0
 
-    rows = [(r.method, res.summaries[r.label][args.seed]) for r in exp.runs]
+    rows = [(r.label, res.summaries[r.label][args.seed]) for r in exp.runs]
     table = summary_markdown(rows)
     floor = "" if res.floor is None else f"\n\nPCA floor of the sequence: {res.floor:.1f} mm."
     md = (f"# bpfsim demo\n\nSequence `{res.sequence_path}` (subject 16 walking, then jogging), "
           f"{args.particles} particles x {args.layers} layers, seed {args.seed}; models `{res.models_dir}` "
-          f"(trained without subject 16).\n\n{table}{floor}\n\nErrors: mean distance over the 15 joint "
+          f"(trained without subject 16). `apf` (standard APF) and `hmm` disperse with a diagonal P; "
+          f"`apf-full` is APF with the full matrix P.\n\n{table}{floor}\n\nErrors: mean distance over the 15 joint "
           "centres, frames 1.. (frame 0 is the ground-truth start); lost: error > 150 mm; "
           "frames/s: filter time only.\n")
     out = exp.output
@@ -118,7 +125,7 @@ def run(args) -> int:
         "sequence": str(res.sequence_path), "models": str(res.models_dir), "particles": args.particles,
         "layers": args.layers, "seed": args.seed, "frames": args.frames, "pca_floor_mm": res.floor,
         "wall_s": wall,
-        "runs": [{"method": r.method, "file": str(res.run_files[r.label][args.seed]),
+        "runs": [{"label": r.label, "method": r.method, "noise_cov": r.noise_cov, "file": str(res.run_files[r.label][args.seed]),
                   "summary": res.summaries[r.label][args.seed]} for r in exp.runs],
         "figures": [str(f) for f in res.figures],
     }), indent=1) + "\n")

@@ -307,5 +307,6 @@ def test_demo_table_equals_inspect(tiny, capsys):
         assert line == (f"| {lab} | {s['frames']} | {s['mean_mm']:.1f} | {s['median_mm']:.1f} | {s['max_mm']:.1f} "
                         f"| {s['lost_frames']} | {acc} | {s['fps']:.1f} |")
     exp = demo_experiment(Path("out/demo"), particles=40, layers=5, seed=0)
-    assert exp.scene.name == "combo-s16.toml" and [r.method for r in exp.runs] == ["apf", "hmm"]
+    assert exp.scene.name == "combo-s16.toml" and [r.method for r in exp.runs] == ["apf", "hmm", "apf"]
+    assert [r.noise_cov for r in exp.runs] == ["diagonal", "diagonal", "full"]     # standard APF first
     assert exp.models is not None and exp.models.activities is None      # the default training set
