@@ -12,7 +12,7 @@ The pipeline, in named stages (each one a replaceable piece):
    generator (below).
 4. **evidence** -- :func:`bpfsim.evidence.silhouette_and_edges` with the scene's
    ``[evidence]`` settings (:class:`bpfsim.evidence.EvidenceSpec`).
-5. **encode** -- PNG (:func:`bpfsim.seqio.encode_frame`).
+5. **encode** -- PNG, or JPEG camera images if the scene asks (:func:`bpfsim.seqio.encode_frame`).
 6. **write** -- :class:`bpfsim.seqio.SequenceWriter`, in frame order, atomically: an
    exception anywhere (including in the renderer) leaves no output file and no
    partial file.
@@ -117,7 +117,8 @@ def prepare(spec) -> Prepared:
     return Prepared(motion=motion, cameras=cameras, frame_rngs=rng.spawn(motion.n_frames))
 
 
-def _post(frame: dict, cameras, joints_model, deg, rng, stats: GenerateStats, evidence=None):
+def _post(frame: dict, cameras, joints_model, deg, rng, stats: GenerateStats, evidence=None,
+          image_format=("png", 90)):
     """Stages 3-5 for one frame (runs in a worker thread)."""
     from bpfsim.degrade import apply_degradations
     from bpfsim.evidence import silhouette_and_edges
@@ -129,7 +130,7 @@ def _post(frame: dict, cameras, joints_model, deg, rng, stats: GenerateStats, ev
     t1 = time.perf_counter()
     sil, edges = silhouette_and_edges(frame["image"], frame["silhouette"], **(evidence.kwargs() if evidence else {}))
     t2 = time.perf_counter()
-    enc = encode_frame(frame["image"], sil, edges)
+    enc = encode_frame(frame["image"], sil, edges, *image_format)
     t3 = time.perf_counter()
     stats.add("degrade", t1 - t0)
     stats.add("evidence", t2 - t1)
@@ -208,6 +209,7 @@ def generate(spec, out_path, *, frames: int | None = None, renderer=None, worker
     stats.cameras = len(cameras)
     deg = spec.degradations
     with_depth = deg.occluder is not None
+    fmt = (spec.render.image_format, spec.render.jpeg_quality)
     model_joints = joint_centres(motion.body, motion.configs[:F]) if deg.shadow else None
 
     own_renderer = renderer is None
@@ -240,9 +242,9 @@ def generate(spec, out_path, *, frames: int | None = None, renderer=None, worker
                 jm = None if model_joints is None else model_joints[f]
                 if workers:
                     pending.append((f, pool.submit(_post, frame, cameras, jm, deg, prep.frame_rngs[f], stats,
-                                                          spec.evidence)))
+                                                          spec.evidence, fmt)))
                 else:
-                    pending.append((f, _Done(_post(frame, cameras, jm, deg, prep.frame_rngs[f], stats, spec.evidence))))
+                    pending.append((f, _Done(_post(frame, cameras, jm, deg, prep.frame_rngs[f], stats, spec.evidence, fmt))))
                 while len(pending) > workers:
                     write_oldest()
             while pending:

@@ -57,6 +57,9 @@ File format
 
     [render]
     backend = "pyrender"         # "pyrender" (OSMesa) or "fake" (cv2, no OpenGL)
+    image_format = "png"         # optional: camera images as "png" (lossless) or "jpeg" (lossy; 8x
+                                 #   smaller with camera noise, see bpfsim/seqio.py)
+    jpeg_quality = 90            # optional: 1..100
 
 Omitted optional keys take the dataclass defaults below (:class:`SceneSpec` and the
 ``*Spec`` classes are the reference, not this text).
@@ -206,9 +209,12 @@ class CameraSpec:
 
 @dataclass(frozen=True)
 class RenderSpec:
-    """``[render]``: ``backend`` is one of :data:`RENDER_BACKENDS`."""
+    """``[render]``: ``backend`` is one of :data:`RENDER_BACKENDS`; the camera images are stored as
+    ``image_format`` (``"png"``, lossless, or ``"jpeg"`` at ``jpeg_quality``)."""
 
     backend: str = "pyrender"
+    image_format: str = "png"
+    jpeg_quality: int = 90
 
 
 @dataclass(frozen=True)
@@ -385,9 +391,13 @@ def parse_scene(text: str, path) -> SceneSpec:
     evidence = _parse_evidence(top.sub("evidence"))
 
     rd = top.sub("render")
-    rd.check_keys({"backend"})
+    rd.check_keys({"backend", "image_format", "jpeg_quality"})
     render = RenderSpec(rd.get("backend", str, RenderSpec.backend, check=lambda b: b in RENDER_BACKENDS,
-                               need=" or ".join(repr(b) for b in RENDER_BACKENDS)))
+                               need=" or ".join(repr(b) for b in RENDER_BACKENDS)),
+                        rd.get("image_format", str, RenderSpec.image_format, check=lambda f: f in ("png", "jpeg"),
+                               need="'png' or 'jpeg'"),
+                        rd.get("jpeg_quality", int, RenderSpec.jpeg_quality, check=lambda q: 1 <= q <= 100,
+                               need="an integer in 1..100"))
 
     return SceneSpec(path=path, text=text, name=name, seed=seed, fps=fps, clips=clips, splice=splice_spec,
                      placement=placement, rig=rig, degradations=degradations, evidence=evidence, render=render)

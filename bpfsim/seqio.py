@@ -30,7 +30,7 @@ topic                   schema                       content
                                                      size; frame_id ``cam{i}``; once, t = 0
 ``/tf``                 ``foxglove.FrameTransforms``  ``world`` -> ``cam{i}`` for every camera
                                                      (camera pose in the world); once, t = 0
-``/cam{i}/image``       ``foxglove.CompressedImage``  RGB image, ``png``
+``/cam{i}/image``       ``foxglove.CompressedImage``  RGB image, ``png`` (or ``jpeg``, see below)
 ``/cam{i}/silhouette``  ``foxglove.CompressedImage``  silhouette, grey ``png``, values {0, 255}
 ``/cam{i}/edges``       ``foxglove.CompressedImage``  edge map, grey ``png``, uint8
 ``/gt/config``          ``bpf.GtConfig`` (JSON)       ``{"frame": f, "x": [31 floats]}``
@@ -40,7 +40,13 @@ topic                   schema                       content
 
 Per-frame messages have ``log_time = publish_time = round(f / fps * 1e9)`` ns and the
 MCAP ``sequence`` number ``f``. Floats in JSON use Python's shortest round-trip repr,
-so ground truth reads back bit-identical; PNG is lossless.
+so ground truth reads back bit-identical; PNG is lossless.  A scene may ask for
+JPEG camera images (``[render] image_format = "jpeg"``): lossy, as real video
+usually is, and far smaller once the images carry camera noise (walk-s16 with
+``noise_sigma = 6`` and ``pre_blur = 1.5``: 2.6 MB per frame of 4 cameras with
+PNG, 0.31 MB with JPEG; clean renders: 102 kB and 70 kB); silhouettes and edge maps are always
+PNG, and are computed from the images before they are encoded, so they do
+not depend on the image format.
 
 Atomic write: the writer fills ``.NAME.partial`` in the destination folder and
 ``os.replace``-s it to ``NAME`` only after the MCAP footer is written. On an
@@ -65,7 +71,7 @@ from typing import Any, Sequence as Seq
 import cv2
 import numpy as np
 
-__all__ = ["SOFTWARE", "SequenceWriter", "EncodedFrame", "encode_frame", "encode_png", "decode_png",
+__all__ = ["SOFTWARE", "SequenceWriter", "EncodedFrame", "encode_frame", "encode_png", "encode_image", "decode_png",
            "Sequence", "read_sequence", "Frame", "read_frame", "JsonDecoderFactory", "IMAGE_KINDS", "PNG_PARAMS"]
 
 try:
@@ -77,6 +83,8 @@ except PackageNotFoundError:  # running from a tree that is not installed
 IMAGE_KINDS = ("image", "silhouette", "edges")
 #: ``cv2.imencode`` parameters for every PNG (OpenCV's default compression is the fastest here)
 PNG_PARAMS: list[int] = []
+#: formats of the camera images (``CompressedImage.format``)
+IMAGE_FORMATS = ("png", "jpeg")
 
 _JSON_SCHEMAS = {
     "/gt/config": ("bpf.GtConfig", {
@@ -113,11 +121,28 @@ def encode_png(a: np.ndarray) -> bytes:
     return buf.tobytes()
 
 
+def encode_image(a: np.ndarray, image_format: str = "png", jpeg_quality: int = 90) -> bytes:
+    """``image_format`` (:data:`IMAGE_FORMATS`) bytes of a uint8 ``(H, W, 3)`` RGB or ``(H, W)`` image."""
+    if image_format == "png":
+        return encode_png(a)
+    if image_format != "jpeg":
+        raise ValueError(f"encode_image: image_format must be one of {list(IMAGE_FORMATS)}, got {image_format!r}")
+    a = np.asarray(a)
+    if a.dtype != np.uint8 or a.ndim not in (2, 3) or (a.ndim == 3 and a.shape[2] != 3):
+        raise ValueError(f"encode_image: need uint8 (H, W) or (H, W, 3), got {a.dtype} {a.shape}")
+    if a.ndim == 3:
+        a = cv2.cvtColor(a, cv2.COLOR_RGB2BGR)
+    ok, buf = cv2.imencode(".jpg", a, [cv2.IMWRITE_JPEG_QUALITY, int(jpeg_quality)])
+    if not ok:  # pragma: no cover - cv2 failure
+        raise ValueError("encode_image: cv2.imencode failed")
+    return buf.tobytes()
+
+
 def decode_png(data: bytes, out: np.ndarray | None = None) -> np.ndarray:
-    """Decode PNG bytes (colour comes back RGB); writes into ``out`` when given."""
+    """Decode PNG (or JPEG) bytes (colour comes back RGB); writes into ``out`` when given."""
     a = cv2.imdecode(np.frombuffer(data, np.uint8), cv2.IMREAD_UNCHANGED)
     if a is None:
-        raise ValueError("not a decodable PNG")
+        raise ValueError("not a decodable PNG or JPEG")
     if a.ndim == 3:
         a = cv2.cvtColor(a, cv2.COLOR_BGR2RGB)
     if out is not None:
@@ -130,15 +155,18 @@ def decode_png(data: bytes, out: np.ndarray | None = None) -> np.ndarray:
 
 @dataclass(frozen=True)
 class EncodedFrame:
-    """PNG bytes of one frame, one entry per camera: ``image`` (RGB), ``silhouette``, ``edges``."""
+    """Encoded bytes of one frame, one entry per camera: ``image`` (RGB, ``image_format``),
+    ``silhouette`` and ``edges`` (PNG)."""
 
     image: tuple[bytes, ...]
     silhouette: tuple[bytes, ...]
     edges: tuple[bytes, ...]
+    image_format: str = "png"
 
 
-def encode_frame(images: np.ndarray, silhouettes: np.ndarray, edges: np.ndarray) -> EncodedFrame:
-    """PNG-encode one frame (thread-safe; cv2 releases the GIL while encoding).
+def encode_frame(images: np.ndarray, silhouettes: np.ndarray, edges: np.ndarray, image_format: str = "png",
+                 jpeg_quality: int = 90) -> EncodedFrame:
+    """Encode one frame (thread-safe; cv2 releases the GIL while encoding).
 
     Parameters
     ----------
@@ -148,9 +176,14 @@ def encode_frame(images: np.ndarray, silhouettes: np.ndarray, edges: np.ndarray)
         Silhouettes, {0, 255}.
     edges : (C, H, W) uint8
         Edge maps.
+    image_format : {"png", "jpeg"}
+        Encoding of the images (silhouettes and edge maps are always PNG).
+    jpeg_quality : int
+        JPEG quality, 1-100.
     """
-    return EncodedFrame(tuple(encode_png(a) for a in images), tuple(encode_png(a) for a in silhouettes),
-                        tuple(encode_png(a) for a in edges))
+    return EncodedFrame(tuple(encode_image(a, image_format, jpeg_quality) for a in images),
+                        tuple(encode_png(a) for a in silhouettes), tuple(encode_png(a) for a in edges),
+                        image_format)
 
 
 # --------------------------------------------------------------------------- writer
@@ -293,7 +326,7 @@ class SequenceWriter:
         for i in range(C):
             for kind in IMAGE_KINDS:
                 msg = self._CompressedImage(timestamp=ts, frame_id=f"cam{i}", data=getattr(frame, kind)[i],
-                                            format="png")
+                                            format=frame.image_format if kind == "image" else "png")
                 out.write_proto(ch[f"/cam{i}/{kind}"], t, msg, index)
         out.write_json(ch["/gt/config"], t, {"frame": index, "x": config.tolist()}, index)
         out.write_json(ch["/gt/joints"], t, {"frame": index, "joints": joints.tolist()}, index)

@@ -231,3 +231,28 @@ def test_scene_evidence_settings_shape_the_edge_maps(tmp_path):
     (tmp_path / "bad").mkdir()
     with pytest.raises(ValueError, match=r"tiny.toml: evidence.sigma: must be a positive"):
         load_scene(tiny_scene(tmp_path / "bad", extra="[evidence]\nsigma = 0.0\n"))
+
+
+def test_jpeg_images_are_smaller_and_leave_the_evidence_unchanged(tmp_path):
+    """[render] image_format = "jpeg": lossy camera images, the same silhouettes and edge maps."""
+    (tmp_path / "png").mkdir()
+    (tmp_path / "jpg").mkdir()
+    noise = "[degradations]\nnoise_sigma = 6.0\n"      # camera noise: where PNG stops compressing
+    png = read_sequence(generate(load_scene(tiny_scene(tmp_path / "png", extra=noise)), tmp_path / "p.mcap",
+                                 frames=4), load_images=True)
+    spec = load_scene(tiny_scene(tmp_path / "jpg", extra="image_format = \"jpeg\"\njpeg_quality = 85\n" + noise))
+    assert (spec.render.image_format, spec.render.jpeg_quality) == ("jpeg", 85)
+    jpg = read_sequence(generate(spec, tmp_path / "j.mcap", frames=4), load_images=True)
+    np.testing.assert_array_equal(jpg.silhouettes, png.silhouettes)
+    np.testing.assert_array_equal(jpg.edges, png.edges)
+    diff = np.abs(jpg.images.astype(int) - png.images.astype(int))
+    assert 0 < diff.mean() < 6.0
+    assert (tmp_path / "j.mcap").stat().st_size < 0.6 * (tmp_path / "p.mcap").stat().st_size
+    from bpfsim.mcapio import read_mcap
+
+    msgs = read_mcap(tmp_path / "j.mcap", topics={"/cam0/image", "/cam0/edges"}).messages
+    assert {m.format for _, m in msgs["/cam0/image"]} == {"jpeg"}
+    assert {m.format for _, m in msgs["/cam0/edges"]} == {"png"}
+    (tmp_path / "bad").mkdir()
+    with pytest.raises(ValueError, match=r"render.image_format: .*'png' or 'jpeg'"):
+        load_scene(tiny_scene(tmp_path / "bad", extra="image_format = \"webp\"\n"))
