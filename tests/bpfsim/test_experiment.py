@@ -159,7 +159,7 @@ def test_bad_values_name_file_and_key(tmp_path, text, needle):
 
 
 def test_shipped_experiment_files_parse():
-    for name, particles in (("fig1-walk", 20), ("fig23-combo", 40)):
+    for name, particles in (("fig1-walk", 20), ("fig23-combo", 40), ("fig1-walk-degraded", 20)):
         exp = load_experiment(SCENES / f"{name}.toml")
         assert exp.name == name and exp.seeds == (1, 2, 3, 4, 5) and exp.output == Path("out") / name
         assert [(r.method, r.particles, r.layers) for r in exp.runs] == [("apf", particles, 5), ("hmm", particles, 5)] * 3

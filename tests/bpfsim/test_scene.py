@@ -67,6 +67,10 @@ def test_shipped_scenes_parse():
     assert combo.splice.blend_frames == 10
     regress = load_scene(SCENES / "regress-s16.toml")
     assert (regress.rig.width, regress.rig.height) == (328, 245)
+    deg = load_scene(SCENES / "walk-s16-degraded.toml")           # walk-s16 through imperfect cameras
+    assert deg.clips == walk.clips and deg.placement == walk.placement and deg.seed == walk.seed
+    assert deg.degradations.active and deg.degradations.noise_sigma > 0 and deg.degradations.shadow
+    assert deg.evidence.pre_blur > 0 and deg.render.image_format == "jpeg"
     d = combo.to_dict()
     assert d["clips"][1]["path"] == "cmu/16_35.amc" and d["seed"] == combo.seed
     assert isinstance(combo.rng(), np.random.Generator)
