@@ -44,13 +44,14 @@ def run_tracking(sequence_path: Path, output: Path, method: str = "apf", models:
     from bpfsim.runlog import RunWriter
     from bpfsim.seqio import read_sequence
     from bpfsim.tracking import RunConfig, track_sequence
+    from tracker.weighting import DEFAULT_TERMS
 
     if config is None:
         if seed is None:
             seed = int(np.random.SeedSequence().entropy % (2**31))
-        extra = {"noise_cov": noise_cov} if terms is None else {"terms": terms, "noise_cov": noise_cov}
-        config = RunConfig(method=method, particles=particles, layers=layers, survival=survival,
-                           seed=seed, models=str(models) if models else None, **extra)
+        config = RunConfig(method=method, particles=particles, layers=layers, survival=survival, seed=seed,
+                           models=str(models) if models else None, noise_cov=noise_cov,
+                           terms=DEFAULT_TERMS if terms is None else terms)
     method, particles, layers, models = config.method, config.particles, config.layers, config.models
     seq = sequence if sequence is not None else read_sequence(sequence_path)
     n = seq.gt_config.shape[0] if frames is None else min(frames, seq.gt_config.shape[0])
