@@ -1,0 +1,106 @@
+"""What limits a tracker on a sequence: the floors below which no run can go.
+
+Three figures, each a mean over frames of the HumanEva error (mm, 15 joint
+centres) against the sequence's ground truth:
+
+* **PCA floor** -- the ground truth projected into the activity space
+  (omega', f; eta PCA features) and back, the global pose kept exact; what
+  ``bpfsim experiment`` reports with ``pca_floor = true``.
+* **fitted PCA floor** -- the same projected pose with its root translation
+  moved to where the weighting function scores it best (:func:`fit_translation`).
+  A tracker confined to the activity space must also place the body in the
+  images, and with limbs that cannot bend exactly as the subject's did the
+  evidence pulls the root away from the truth; with unlimited particles an
+  HMM-guided run ends up near this figure, not near the PCA floor.
+* **likelihood resolution** -- the *true* pose, root fitted the same way: how
+  far the weighting function's best root offset lies from the truth even with
+  every limb right.  The paper's one-sided silhouette term leaves it loose
+  (about 15 mm on walk-s16); the coverage term tightens it.
+
+The subject mean comes from the tracked subject's other clips, as for tracking
+(:func:`bpfsim.training.tracked_subject_mean`).  ``tools/activity_bound.py``
+prints the three figures for a sequence.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+__all__ = ["COARSE_GRID", "FINE_GRID", "fit_translation", "activity_bounds"]
+
+
+def _grid(half: float, step: float) -> np.ndarray:
+    g = np.arange(-half, half + 1e-9, step)
+    return np.stack(np.meshgrid(g, g, g, indexing="ij"), -1).reshape(-1, 3)
+
+
+#: root offsets tried first (m): +-40 mm at 10 mm
+COARSE_GRID = _grid(0.04, 0.01)
+#: then round the best of those (m): +-10 mm at 2.5 mm
+FINE_GRID = _grid(0.01, 0.0025)
+
+
+def fit_translation(body, x: np.ndarray, evidence, terms) -> np.ndarray:
+    """``x`` (31,) with its root translation (m) moved to the best-scoring point of
+    :data:`COARSE_GRID`, then of :data:`FINE_GRID` round it (``x`` itself is not changed)."""
+    from tracker.weighting import log_weights
+
+    best = np.asarray(x, float).copy()
+    for grid in (COARSE_GRID, FINE_GRID):
+        X = np.repeat(best[None], len(grid), axis=0)
+        X[:, :3] += grid
+        best = X[int(np.argmax(log_weights(body, X, evidence, terms=terms)))]
+    return best
+
+
+def activity_bounds(sequence, models, terms=None, every: int = 5) -> dict:
+    """The three floors of the module docs for every ``every``-th frame from frame 1.
+
+    Parameters
+    ----------
+    sequence : bpfsim.seqio.Sequence
+    models : path-like or tracker.activity.ActivityModels
+    terms : tuple of str, optional
+        Weighting terms (:data:`tracker.weighting.TERMS`); default the paper's.
+    every : int
+        Frame step.
+
+    Returns
+    -------
+    dict
+        ``frames`` (how many were used), ``representation_mm`` (the true 31-D
+        pose against the MoCap joints), ``pca_floor_mm``, ``fitted_pca_floor_mm``,
+        ``likelihood_resolution_mm``.
+    """
+    from bpfsim.tracking import sequence_clips
+    from bpfsim.training import tracked_subject_mean
+    from tracker.activity import ActivityModels
+    from tracker.body import joint_centres
+    from tracker.weighting import DEFAULT_TERMS, Evidence, check_terms
+
+    if isinstance(every, bool) or not isinstance(every, int) or every < 1:
+        raise ValueError(f"activity_bounds: every must be an integer >= 1, got {every!r}")
+    terms = check_terms(DEFAULT_TERMS if terms is None else terms)
+    if not isinstance(models, ActivityModels):
+        models = ActivityModels.load(models)
+    clips = sequence_clips(sequence)
+    if not clips:
+        raise ValueError(f"{sequence.path}: the sequence names no MoCap clips, so the subject's mean pose "
+                         "for the activity space cannot be found")
+    mean = tracked_subject_mean(models, clips)
+    space = models.space
+
+    def err(x, t):
+        return float(np.linalg.norm(joint_centres(sequence.body, x)[0] - sequence.gt_joints[t], axis=-1).mean()
+                     * 1000.0)
+
+    rows = []
+    for t in range(1, sequence.n_frames, every):
+        ev = Evidence(sequence.cameras, sequence.silhouettes[t], sequence.edges[t])
+        truth = np.asarray(sequence.gt_config[t], float)
+        proj = space.from_features(space.to_features(truth[None], mean), mean)[0]
+        rows.append((err(truth, t), err(proj, t), err(fit_translation(sequence.body, proj, ev, terms), t),
+                     err(fit_translation(sequence.body, truth, ev, terms), t)))
+    r = np.array(rows).reshape(-1, 4)
+    keys = ("representation_mm", "pca_floor_mm", "fitted_pca_floor_mm", "likelihood_resolution_mm")
+    return {"frames": len(rows), **{k: float(v) for k, v in zip(keys, r.mean(axis=0))}}
