@@ -40,7 +40,10 @@ particle filtering".  Three layers, each usable on its own:
     travels ~5 cm per frame, a walker ~2 cm, and one matrix for both is too
     wide for walking -- the paper reports that putting jogging data into P
     made walking fail.  This is the one place where the tracker goes beyond
-    the paper, which used a single P.  :meth:`ActivityModels.save` writes a
+    the paper, which used a single P.  :class:`HMMDynamics` uses these
+    matrices as estimated (``noise_cov="full"``) or only their diagonals
+    (``"diagonal"``, :func:`tracker.dynamics.noise_covariance`), as plain APF
+    does with ``P_full``.  :meth:`ActivityModels.save` writes a
     directory of ``.npz`` files plus ``manifest.json``;
     :func:`fit_activity_models` trains the whole set from configurations.
 
