@@ -39,7 +39,7 @@ particle filtering".  Three layers, each usable on its own:
     particle's ``omega'`` noise comes from the model it belongs to: a jogger
     travels ~5 cm per frame, a walker ~2 cm, and one matrix for both is too
     wide for walking -- the paper reports that putting jogging data into P
-    made walking fail.  This is the one place where the tracker goes beyond
+    made walking fail.  Here the tracker goes beyond
     the paper, which used a single P.  :class:`HMMDynamics` uses these
     matrices as estimated (``noise_cov="full"``) or only their diagonals
     (``"diagonal"``, :func:`tracker.dynamics.noise_covariance`), as plain APF
