@@ -72,7 +72,7 @@ import cv2
 import numpy as np
 
 __all__ = ["SOFTWARE", "SequenceWriter", "EncodedFrame", "encode_frame", "encode_png", "encode_image", "decode_png",
-           "Sequence", "read_sequence", "Frame", "read_frame", "JsonDecoderFactory", "IMAGE_KINDS", "PNG_PARAMS"]
+           "Sequence", "read_sequence", "sequence_info", "Frame", "read_frame", "JsonDecoderFactory", "IMAGE_KINDS", "PNG_PARAMS"]
 
 try:
     SOFTWARE = f"bpf {version('bpf')}"
@@ -433,6 +433,66 @@ class Sequence:
     def n_cameras(self) -> int:
         """Number of cameras ``C``."""
         return len(self.cameras)
+
+
+def sequence_info(path) -> dict:
+    """What a sequence file holds, from its metadata and summary only (no image is decoded).
+
+    Returns
+    -------
+    dict
+        ``kind`` ("sequence"), ``path``, ``scene`` (name), ``frames``, ``fps``,
+        ``duration_s``, ``width``, ``height``, ``cameras`` (list of ``{name,
+        centre_m}``), ``activities`` (label -> frame count), ``segments``
+        (``[label, first, last]`` runs of one label), ``image_format``,
+        ``degradations`` and ``evidence`` (the scene's tables), ``software``,
+        ``size_mb``, ``messages`` (count).
+
+    Raises
+    ------
+    FileNotFoundError, ValueError
+        As :func:`read_sequence`.
+    """
+    from mcap.exceptions import McapError
+    from mcap.reader import make_reader
+
+    path = Path(path)
+    if not path.is_file():
+        raise FileNotFoundError(f"{path}: no such sequence file")
+    _check_magic(path)
+    with open(path, "rb") as f:
+        try:
+            reader = make_reader(f)
+            meta = {m.name: m.metadata for m in reader.iter_metadata()}
+            summary = reader.get_summary()
+        except McapError as exc:
+            raise ValueError(f"{path}: corrupt or truncated MCAP: {exc}") from None
+    if "sequence" not in meta or "cameras" not in meta:
+        raise ValueError(f"{path}: missing metadata record 'sequence' or 'cameras' (not a bpf sequence?)")
+    sm = meta["sequence"]
+    scene = json.loads(meta.get("scene", {}).get("json", "{}"))
+    labels = json.loads(sm["labels"])
+    segments = []
+    for f, lab in enumerate(labels):
+        if segments and segments[-1][0] == lab:
+            segments[-1][2] = f
+        else:
+            segments.append([lab, f, f])
+    F, fps = int(sm["frame_count"]), float(sm["fps"])
+    cams = json.loads(meta["cameras"]["json"])
+    from tracker.camera import Camera
+
+    return {
+        "kind": "sequence", "path": str(path), "scene": scene.get("name"), "frames": F, "fps": fps,
+        "duration_s": F / fps, "width": int(sm["width"]), "height": int(sm["height"]),
+        "cameras": [{"name": d["name"], "centre_m": Camera.from_dict(d).centre.round(3).tolist()} for d in cams],
+        "activities": {lab: labels.count(lab) for lab in dict.fromkeys(labels)},
+        "segments": segments,
+        "image_format": (scene.get("render") or {}).get("image_format", "png"),
+        "degradations": scene.get("degradations"), "evidence": scene.get("evidence"),
+        "software": sm.get("software"), "size_mb": path.stat().st_size / 1e6,
+        "messages": int(summary.statistics.message_count) if summary and summary.statistics else None,
+    }
 
 
 def read_sequence(path, load_images: bool = False, threads: int | None = None) -> Sequence:

@@ -1,4 +1,9 @@
-"""``bpfsim inspect RUN.mcap``: summary of a run file (works offline on any run file)."""
+"""``bpfsim inspect FILE.mcap``: summary of a run file, or of a sequence file (offline, any file).
+
+A run file (``bpfsim track``) gives its tracking summary; a sequence file
+(``bpfsim generate``) what it holds -- frames, cameras, activities, the scene's
+degradations and evidence settings -- read from its metadata alone.
+"""
 
 from __future__ import annotations
 
@@ -7,16 +12,56 @@ from pathlib import Path
 
 
 def add_parser(sub) -> None:
-    p = sub.add_parser("inspect", help="summarise a run file")
-    p.add_argument("run", type=Path, help="run MCAP from 'bpfsim track'")
+    p = sub.add_parser("inspect", help="summarise a run file (or a sequence file)")
+    p.add_argument("run", type=Path, help="run MCAP from 'bpfsim track', or sequence MCAP from 'bpfsim generate'")
     p.add_argument("--json", action="store_true", help="print one JSON object")
     p.add_argument("--plot", type=Path, default=None, metavar="DIR", help="write figures (PNG) to DIR")
     p.set_defaults(func=run)
 
 
+def _is_sequence(path: Path) -> bool:
+    """A complete sequence file (its metadata say so); anything else goes to the run-file reader."""
+    from mcap.reader import make_reader
+
+    try:
+        with open(path, "rb") as f:
+            names = {m.name for m in make_reader(f).iter_metadata()}
+    except Exception:       # not an MCAP, truncated, no summary: read_run reports it
+        return False
+    return "run" not in names and "sequence" in names
+
+
+def inspect_sequence(args) -> int:
+    from bpfsim.seqio import sequence_info
+
+    info = sequence_info(args.run)
+    if args.plot is not None:
+        from bpfsim.cli import UserError
+
+        raise UserError(f"{args.run}: --plot draws run files; for a sequence use 'bpfsim contact-sheet'")
+    if args.json:
+        print(json.dumps(info))
+        return 0
+    print(f"sequence     {info['path']}  (scene {info['scene']}, {info['software']})")
+    print(f"frames       {info['frames']} at {info['fps']:g} Hz ({info['duration_s']:.2f} s)")
+    print(f"cameras      {len(info['cameras'])} x {info['width']} x {info['height']} px: "
+          + ", ".join(f"{c['name']} at ({', '.join(f'{v + 0.0:.2f}' for v in c['centre_m'])}) m" for c in info["cameras"]))
+    print("activities   " + ", ".join(f"{lab} {first}-{last}" for lab, first, last in info["segments"]))
+    from bpfsim.degrade import Degradations
+
+    default = Degradations().to_dict()
+    deg = {k: v for k, v in (info["degradations"] or {}).items() if default.get(k) != v}
+    print(f"degradations {deg if deg else 'none'}")
+    print(f"evidence     {info['evidence'] or 'defaults'}; images {info['image_format']}")
+    print(f"size         {info['size_mb']:.1f} MB, {info['messages']} messages")
+    return 0
+
+
 def run(args) -> int:
     from bpfsim.runlog import read_run, summarise
 
+    if _is_sequence(args.run):
+        return inspect_sequence(args)
     log = read_run(args.run)
     s = summarise(log)
     if args.plot is not None:

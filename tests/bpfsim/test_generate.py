@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import dataclasses
+import json
 from pathlib import Path
 
 import cv2
@@ -161,6 +162,21 @@ def test_cli_generate_and_contact_sheet(tmp_path, capsys):
     assert img.shape[0] > 4 * 122 and img.shape[1] > 3 * 164
     assert main(["contact-sheet", str(out), "--frame", "3", "-o", str(sheet)]) == 2
     assert "frame must be in 0..2" in capsys.readouterr().err
+    # offline inspection of the sequence: metadata only, the same facts as the full reader
+    assert main(["inspect", str(out), "--json"]) == 0
+    info = json.loads(capsys.readouterr().out)
+    seq = read_sequence(out)
+    assert info["kind"] == "sequence" and info["scene"] == "tiny" and info["frames"] == seq.n_frames == 3
+    assert info["fps"] == seq.fps and (info["width"], info["height"]) == (164, 122)
+    assert [c["name"] for c in info["cameras"]] == [c.name for c in seq.cameras]
+    np.testing.assert_allclose([c["centre_m"] for c in info["cameras"]], [c.centre for c in seq.cameras], atol=1e-3)
+    assert info["segments"] == [["walk", 0, 2]] and info["activities"] == {"walk": 3}
+    assert info["image_format"] == "png" and info["messages"] > 3 * 4 * 3
+    assert main(["inspect", str(out)]) == 0
+    text = capsys.readouterr().out
+    assert "frames       3 at 60 Hz" in text and "activities   walk 0-2" in text and "degradations none" in text
+    assert main(["inspect", str(out), "--plot", str(tmp_path / "p")]) == 2
+    assert "contact-sheet" in capsys.readouterr().err
     bad = tmp_path / "bad.toml"
     bad.write_text(scene.read_text().replace("[rig]", "[rig]\ncolour = 'red'"))
     assert main(["generate", str(bad), "-o", str(tmp_path / "bad.mcap")]) == 2
