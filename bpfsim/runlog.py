@@ -33,7 +33,7 @@ from bpfsim import __version__
 from bpfsim.mcapio import McapOut, read_mcap
 from tracker import body as B
 
-__all__ = ["RunWriter", "RunLog", "read_run", "summarise"]
+__all__ = ["RunWriter", "RunLog", "read_run", "summarise", "joint_errors"]
 
 FRAME_SCHEMA = {
     "type": "object",
@@ -198,5 +198,31 @@ def summarise(log: RunLog) -> dict:
     out = summarise_frames(log.array("error_mm"), log.array("seconds"),
                            [f["activity"] for f in log.frames], [f["label"] for f in log.frames],
                            int(round(smooth_s * fps)), log.run.get("model_names", ()))
+    out.update(joint_errors(log))
     out["complete"] = log.complete
     return out
+
+
+def joint_errors(log: RunLog) -> dict:
+    """Where the error is: per joint, and with the pelvis aligned (frames 1.., mm).
+
+    ``per_joint_mm`` maps each of :data:`tracker.body.JOINTS` to its mean
+    distance; ``pelvis_aligned_mm`` is the mean over the 15 joints after both
+    skeletons are moved so that their pelvis centres coincide (HumanEva's
+    "relative" error): what is left once the global position is taken out.
+    Empty when the frames carry no joints.
+    """
+    frames = log.frames[1:]
+    if not frames or "joints" not in frames[0] or "truth_joints" not in frames[0]:
+        return {}
+    est = np.array([f["joints"] for f in frames], float)
+    true = np.array([f["truth_joints"] for f in frames], float)
+    if est.shape != true.shape or est.shape[1:] != (len(B.JOINTS), 3):
+        return {}
+    d = np.linalg.norm(est - true, axis=-1) * 1000.0
+    root = B.JOINTS.index("pelvis")
+    aligned = np.linalg.norm((est - est[:, root:root + 1]) - (true - true[:, root:root + 1]), axis=-1) * 1000.0
+    with np.errstate(all="ignore"):
+        per_joint = np.nanmean(d, axis=0)
+    return {"per_joint_mm": {j: float(v) for j, v in zip(B.JOINTS, per_joint)},
+            "pelvis_aligned_mm": float(np.nanmean(aligned))}

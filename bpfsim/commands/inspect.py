@@ -76,6 +76,10 @@ def run(args) -> int:
     print(f"method       {cfg.get('method')}  {cfg.get('particles')} particles x {cfg.get('layers')} layers, seed {cfg.get('seed')}")
     print(f"frames       {s['frames']}")
     print(f"error        mean {s['mean_mm']:.1f} mm, median {s['median_mm']:.1f} mm, max {s['max_mm']:.1f} mm")
+    if "pelvis_aligned_mm" in s:
+        print(f"             pelvis-aligned {s['pelvis_aligned_mm']:.1f} mm (global position taken out)")
+        worst = sorted(s["per_joint_mm"].items(), key=lambda kv: -kv[1])[:3]
+        print("worst joints " + ", ".join(f"{j} {v:.1f} mm" for j, v in worst))
     print(f"lost frames  {s['lost_frames']} (error > 150 mm)")
     print(f"speed        {s['fps']:.1f} frames/s (filter only)")
     if "activity_accuracy" in s:

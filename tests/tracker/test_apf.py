@@ -83,3 +83,25 @@ def test_weighting_terms_reach_the_filter_and_the_run_file(regress_seq, tmp_path
     assert RunConfig(terms=["edge", "silhouette"]) == RunConfig()
     with pytest.raises(ValueError, match="unknown weighting terms"):
         RunConfig(terms=("edge", "shading"))
+
+
+def test_per_joint_and_pelvis_aligned_errors(regress_seq, tmp_path):
+    """inspect's breakdown: per-joint means average to the run's mean; a pure shift is no pelvis-aligned error."""
+    import dataclasses
+
+    from bpfsim.runlog import joint_errors, summarise
+
+    seq = regress_seq
+    out = tmp_path / "run.mcap"
+    run_tracking(seq.path, out, method="apf", particles=20, layers=3, seed=2, frames=10, sequence=seq)
+    log = read_run(out)
+    s = summarise(log)
+    assert list(s["per_joint_mm"]) == ["pelvis", "thorax", "head", "lshoulder", "lelbow", "lwrist", "rshoulder",
+                                       "relbow", "rwrist", "lhip", "lknee", "lankle", "rhip", "rknee", "rankle"]
+    # the run file keeps joints to the micrometre, hence the 1e-3 mm tolerance
+    assert np.mean(list(s["per_joint_mm"].values())) == pytest.approx(s["mean_mm"], abs=1e-3)
+    assert 0 < s["pelvis_aligned_mm"]
+    shifted = [dict(f, joints=(np.array(f["truth_joints"]) + [0.1, -0.05, 0.0]).tolist()) for f in log.frames]
+    e = joint_errors(dataclasses.replace(log, frames=shifted))
+    assert e["pelvis_aligned_mm"] == pytest.approx(0.0, abs=1e-6)
+    assert all(v == pytest.approx(1000 * np.hypot(0.1, 0.05)) for v in e["per_joint_mm"].values())
