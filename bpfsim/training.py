@@ -19,10 +19,11 @@ clips bundled in ``scenes/cmu``:
 Cache
 -----
 Estimating the default ``P`` reads and fits some forty clips (about 6 s), so
-the result is kept in ``$BPF_CACHE`` (default ``$XDG_CACHE_HOME/bpf``, i.e.
-``~/.cache/bpf``) under a key that hashes the clip files' contents, the frame
-rate and the source of the code that computes it; change any of them and it
-is computed afresh.  ``BPF_CACHE=off`` disables it; an unwritable cache is
+the result is kept in the user's cache folder (:func:`default_cache_dir`:
+``~/.cache/bpf``, or ``bpf`` in the platform's ``XDG_CACHE_HOME``) under a key
+that hashes the clip files' contents, the frame rate and the source of the
+code that computes it; change any of them and it is computed afresh.
+``default_dispersion(cache=False)`` skips it; an unwritable cache folder is
 skipped silently.
 
 Default training set
@@ -248,12 +249,14 @@ def tracked_subject_mean(models, tracked_clips, scenes_dir=DEFAULT_SCENES) -> np
     return held_out_subject_mean(models.space, tracked_clips, scenes_dir, activities=acts)
 
 
-def default_dispersion(models_dir=None, scenes_dir=DEFAULT_SCENES, fps: float = TRAIN_FPS) -> np.ndarray:
+def default_dispersion(models_dir=None, scenes_dir=DEFAULT_SCENES, fps: float = TRAIN_FPS,
+                       cache: bool | Path = True) -> np.ndarray:
     """Plain-APF dispersion covariance ``P`` (31, 31), per frame at ``fps``.
 
     From ``models_dir`` (``P_full`` of saved :class:`ActivityModels`) when
     given, else estimated from the default training set's clips
-    (:func:`tracker.dynamics.estimate_P`).
+    (:func:`tracker.dynamics.estimate_P`), through the disk cache (see "Cache";
+    ``cache`` is as for :func:`cached_array`).
     """
     if models_dir is not None:
         return ActivityModels.load(models_dir).P_full
@@ -262,27 +265,30 @@ def default_dispersion(models_dir=None, scenes_dir=DEFAULT_SCENES, fps: float = 
 
     paths = [Path(p) for ps in default_training_set(scenes_dir).values() for p in ps]
     return cached_array("default-P", paths, f"fps={float(fps)!r}",
-                        lambda: estimate_P([clip_configurations(load_training_clip(p, fps)) for p in paths]))
+                        lambda: estimate_P([clip_configurations(load_training_clip(p, fps)) for p in paths]),
+                        cache=cache)
 
 
-def cache_dir() -> Path | None:
-    """Where :func:`cached_array` keeps results (see "Cache"), or None when disabled."""
-    env = os.environ.get("BPF_CACHE")
-    if env is not None:
-        return None if env.strip().lower() in ("", "off", "0", "no") else Path(env)
+def default_cache_dir() -> Path:
+    """The user's cache folder for bpf: ``bpf`` in ``XDG_CACHE_HOME``, else ``~/.cache/bpf``."""
     return Path(os.environ.get("XDG_CACHE_HOME") or Path.home() / ".cache") / "bpf"
 
 
-def cached_array(name: str, inputs, settings: str, compute: Callable[[], np.ndarray]) -> np.ndarray:
+def cached_array(name: str, inputs, settings: str, compute: Callable[[], np.ndarray],
+                 cache: bool | Path = True) -> np.ndarray:
     """``compute()``, or its result from the disk cache when ``inputs`` (files), ``settings``
-    and the code that computes it are unchanged."""
+    and the code that computes it are unchanged.
+
+    ``cache``: True for :func:`default_cache_dir`, a folder, or False to compute
+    without the cache.
+    """
     import bpfsim.bodyfit
     import bpfsim.mocap
     import tracker.dynamics
 
-    d = cache_dir()
-    if d is None:
+    if cache is False or cache is None:
         return compute()
+    d = default_cache_dir() if cache is True else Path(cache)
     h = hashlib.sha256(settings.encode())
     code = [Path(__file__), Path(tracker.dynamics.__file__), Path(bpfsim.bodyfit.__file__)]
     code += sorted(Path(bpfsim.mocap.__file__).parent.glob("*.py"))
