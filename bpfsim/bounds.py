@@ -26,7 +26,7 @@ from __future__ import annotations
 
 import numpy as np
 
-__all__ = ["COARSE_GRID", "FINE_GRID", "fit_translation", "activity_bounds"]
+__all__ = ["COARSE_GRID", "FINE_GRID", "subject_space", "fit_translation", "activity_bounds"]
 
 
 def _grid(half: float, step: float) -> np.ndarray:
@@ -38,6 +38,28 @@ def _grid(half: float, step: float) -> np.ndarray:
 COARSE_GRID = _grid(0.04, 0.01)
 #: then round the best of those (m): +-10 mm at 2.5 mm
 FINE_GRID = _grid(0.01, 0.0025)
+
+
+def subject_space(sequence, models):
+    """``(space, mean)``: the activity space of ``models`` (path or ActivityModels) and the
+    tracked subject's mean limb vector (22,) rad, from the subject's other clips.
+
+    Raises
+    ------
+    ValueError
+        The sequence names no MoCap clips to find the subject by.
+    """
+    from bpfsim.tracking import sequence_clips
+    from bpfsim.training import tracked_subject_mean
+    from tracker.activity import ActivityModels
+
+    if not isinstance(models, ActivityModels):
+        models = ActivityModels.load(models)
+    clips = sequence_clips(sequence)
+    if not clips:
+        raise ValueError(f"{sequence.path}: the sequence names no MoCap clips, so the subject's mean pose "
+                         "for the activity space cannot be found")
+    return models.space, tracked_subject_mean(models, clips)
 
 
 def fit_translation(body, x: np.ndarray, evidence, terms) -> np.ndarray:
@@ -72,23 +94,13 @@ def activity_bounds(sequence, models, terms=None, every: int = 5) -> dict:
         pose against the MoCap joints), ``pca_floor_mm``, ``fitted_pca_floor_mm``,
         ``likelihood_resolution_mm``.
     """
-    from bpfsim.tracking import sequence_clips
-    from bpfsim.training import tracked_subject_mean
-    from tracker.activity import ActivityModels
     from tracker.body import joint_centres
     from tracker.weighting import DEFAULT_TERMS, Evidence, check_terms
 
     if isinstance(every, bool) or not isinstance(every, int) or every < 1:
         raise ValueError(f"activity_bounds: every must be an integer >= 1, got {every!r}")
     terms = check_terms(DEFAULT_TERMS if terms is None else terms)
-    if not isinstance(models, ActivityModels):
-        models = ActivityModels.load(models)
-    clips = sequence_clips(sequence)
-    if not clips:
-        raise ValueError(f"{sequence.path}: the sequence names no MoCap clips, so the subject's mean pose "
-                         "for the activity space cannot be found")
-    mean = tracked_subject_mean(models, clips)
-    space = models.space
+    space, mean = subject_space(sequence, models)
 
     def err(x, t):
         return float(np.linalg.norm(joint_centres(sequence.body, x)[0] - sequence.gt_joints[t], axis=-1).mean()

@@ -518,19 +518,10 @@ def pca_floor(sequence, models, frames: int | None = None) -> float:
     frames : int, optional
         Only the first ``frames`` frames.
     """
-    from bpfsim.tracking import sequence_clips
-    from bpfsim.training import tracked_subject_mean
-    from tracker.activity import ActivityModels
+    from bpfsim.bounds import subject_space
     from tracker.body import joint_centres
 
-    if not isinstance(models, ActivityModels):
-        models = ActivityModels.load(models)
-    clips = sequence_clips(sequence)
-    if not clips:
-        raise ValueError(f"{sequence.path}: the sequence names no MoCap clips, so the subject's mean pose "
-                         "for the PCA floor cannot be found")
-    space = models.space
-    mean = tracked_subject_mean(models, clips)
+    space, mean = subject_space(sequence, models)
     n = sequence.n_frames if frames is None else min(frames, sequence.n_frames)
     x = np.asarray(sequence.gt_config[:n], float)
     x_rec = space.from_features(space.to_features(x, mean), mean)

@@ -63,6 +63,7 @@ from __future__ import annotations
 import json
 import os
 from concurrent.futures import ThreadPoolExecutor
+from contextlib import contextmanager
 from dataclasses import dataclass
 from importlib.metadata import PackageNotFoundError, version
 from pathlib import Path
@@ -453,20 +454,9 @@ def sequence_info(path) -> dict:
     FileNotFoundError, ValueError
         As :func:`read_sequence`.
     """
-    from mcap.exceptions import McapError
-    from mcap.reader import make_reader
-
     path = Path(path)
-    if not path.is_file():
-        raise FileNotFoundError(f"{path}: no such sequence file")
-    _check_magic(path)
-    with open(path, "rb") as f:
-        try:
-            reader = make_reader(f)
-            meta = {m.name: m.metadata for m in reader.iter_metadata()}
-            summary = reader.get_summary()
-        except McapError as exc:
-            raise ValueError(f"{path}: corrupt or truncated MCAP: {exc}") from None
+    with _open_reader(path) as (reader, meta):
+        summary = reader.get_summary()
     if "sequence" not in meta or "cameras" not in meta:
         raise ValueError(f"{path}: missing metadata record 'sequence' or 'cameras' (not a bpf sequence?)")
     sm = meta["sequence"]
@@ -518,21 +508,12 @@ def read_sequence(path, load_images: bool = False, threads: int | None = None) -
         Starting with the path: not an MCAP, truncated or corrupt, a missing
         metadata record or channel, frames missing from a channel.
     """
-    from mcap.exceptions import McapError
-    from mcap.reader import make_reader
-    from mcap_protobuf.decoder import DecoderFactory
-
     from tracker.body import BodyModel
     from tracker.camera import Camera
 
     path = Path(path)
-    if not path.is_file():
-        raise FileNotFoundError(f"{path}: no such sequence file")
-    _check_magic(path)
-    with open(path, "rb") as f:
+    with _open_reader(path, decode=True) as (reader, meta):
         try:
-            reader = make_reader(f, decoder_factories=[DecoderFactory(), JsonDecoderFactory()])
-            meta = {m.name: m.metadata for m in reader.iter_metadata()}
             for name in ("scene", "body_model", "cameras", "sequence"):
                 if name not in meta:
                     raise ValueError(f"{path}: missing metadata record '{name}' (not a bpf sequence?)")
@@ -574,8 +555,6 @@ def read_sequence(path, load_images: bool = False, threads: int | None = None) -
                 else:
                     _, cam, kind = topic.split("/")
                     pngs[(int(cam[3:]), kind)][fr] = decoded.data
-        except McapError as exc:
-            raise ValueError(f"{path}: corrupt or truncated MCAP: {exc}") from None
         except (KeyError, TypeError, json.JSONDecodeError) as exc:
             raise ValueError(f"{path}: malformed bpf sequence: {exc!r}") from None
     short = {t: n for t, n in seen.items() if n != F}
@@ -648,38 +627,26 @@ def read_frame(path, frame: int) -> Frame:
     FileNotFoundError, ValueError
         As :func:`read_sequence`; also a frame index out of range.
     """
-    from mcap.exceptions import McapError
-    from mcap.reader import make_reader
-    from mcap_protobuf.decoder import DecoderFactory
-
     from tracker.camera import Camera
 
     path = Path(path)
-    if not path.is_file():
-        raise FileNotFoundError(f"{path}: no such sequence file")
-    _check_magic(path)
-    with open(path, "rb") as f:
-        try:
-            reader = make_reader(f, decoder_factories=[DecoderFactory(), JsonDecoderFactory()])
-            meta = {m.name: m.metadata for m in reader.iter_metadata()}
-            if "sequence" not in meta or "cameras" not in meta:
-                raise ValueError(f"{path}: missing metadata record 'sequence' or 'cameras' (not a bpf sequence?)")
-            F, fps = int(meta["sequence"]["frame_count"]), float(meta["sequence"]["fps"])
-            if isinstance(frame, bool) or not isinstance(frame, (int, np.integer)) or not 0 <= frame < F:
-                raise ValueError(f"{path}: frame must be in 0..{F - 1}, got {frame!r}")
-            frame = int(frame)
-            cameras = [Camera.from_dict(d) for d in json.loads(meta["cameras"]["json"])]
-            C, H, W = len(cameras), cameras[0].height, cameras[0].width
-            want = [f"/cam{i}/{k}" for i in range(C) for k in IMAGE_KINDS] + ["/gt/config", "/gt/joints",
-                                                                               "/gt/activity"]
-            t = _time_ns(frame, fps)
-            got = {}
-            for _s, channel, message, decoded in reader.iter_decoded_messages(topics=want, starting_at=t,
-                                                                               ending_at=t):
-                if message.sequence == frame:
-                    got[channel.topic] = decoded
-        except McapError as exc:
-            raise ValueError(f"{path}: corrupt or truncated MCAP: {exc}") from None
+    with _open_reader(path, decode=True) as (reader, meta):
+        if "sequence" not in meta or "cameras" not in meta:
+            raise ValueError(f"{path}: missing metadata record 'sequence' or 'cameras' (not a bpf sequence?)")
+        F, fps = int(meta["sequence"]["frame_count"]), float(meta["sequence"]["fps"])
+        if isinstance(frame, bool) or not isinstance(frame, (int, np.integer)) or not 0 <= frame < F:
+            raise ValueError(f"{path}: frame must be in 0..{F - 1}, got {frame!r}")
+        frame = int(frame)
+        cameras = [Camera.from_dict(d) for d in json.loads(meta["cameras"]["json"])]
+        C, H, W = len(cameras), cameras[0].height, cameras[0].width
+        want = [f"/cam{i}/{k}" for i in range(C) for k in IMAGE_KINDS] + ["/gt/config", "/gt/joints",
+                                                                           "/gt/activity"]
+        t = _time_ns(frame, fps)
+        got = {}
+        for _s, channel, message, decoded in reader.iter_decoded_messages(topics=want, starting_at=t,
+                                                                           ending_at=t):
+            if message.sequence == frame:
+                got[channel.topic] = decoded
     missing = [t for t in want if t not in got]
     if missing:
         raise ValueError(f"{path}: frame {frame}: no message on {', '.join(missing)}")
@@ -696,6 +663,28 @@ def read_frame(path, frame: int) -> Frame:
                  gt_config=np.asarray(got["/gt/config"]["x"], float),
                  gt_joints=np.asarray(got["/gt/joints"]["joints"], float),
                  images=images, silhouettes=sil, edges=edges)
+
+
+@contextmanager
+def _open_reader(path: Path, decode: bool = False):
+    """``(reader, metadata)`` of a complete MCAP file; read errors become ``ValueError`` s naming it."""
+    from mcap.exceptions import McapError
+    from mcap.reader import make_reader
+
+    if not path.is_file():
+        raise FileNotFoundError(f"{path}: no such sequence file")
+    _check_magic(path)
+    factories = []
+    if decode:
+        from mcap_protobuf.decoder import DecoderFactory
+
+        factories = [DecoderFactory(), JsonDecoderFactory()]
+    with open(path, "rb") as f:
+        try:
+            reader = make_reader(f, decoder_factories=factories)
+            yield reader, {m.name: m.metadata for m in reader.iter_metadata()}
+        except McapError as exc:
+            raise ValueError(f"{path}: corrupt or truncated MCAP: {exc}") from None
 
 
 def _check_magic(path: Path) -> None:
