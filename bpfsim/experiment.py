@@ -82,11 +82,11 @@ naming the dotted key (runs count from 0): ``exp.toml: unknown key
 Results
 -------
 Per run label, over the seeds: mean and sample standard deviation
-(``ddof = 1``; empty for one seed) of each seed's mean error (mm), max error
+(``ddof = 1``; empty for one seed) of each seed's mean error (mm), pelvis-aligned error (mm), max error
 (mm), lost frames (error > 150 mm), activity accuracy (hmm runs) and frames/s
 (filter time only).  ``results.csv`` columns: ``label, method, particles,
 layers, survival, terms`` (joined by ``+``), ``noise_cov, seeds, n_seeds, complete``, then ``Q`` and ``Q_std`` for
-``Q`` in ``mean_mm, max_mm, lost_frames, activity_accuracy, fps``; floats are
+``Q`` in ``mean_mm, pelvis_aligned_mm, max_mm, lost_frames, activity_accuracy, fps``; floats are
 written in full (``repr``).  ``results.json`` also holds every seed's summary.
 Figures (first seed): ``figures/error.png`` (every run), ``figures/share-<label>.png``
 (each hmm run), ``figures/overlay.png`` (every run over two cameras).
@@ -530,7 +530,7 @@ def pca_floor(sequence, models, frames: int | None = None) -> float:
 
 
 # ------------------------------------------------------------------- results
-_QUANTITIES = ("mean_mm", "max_mm", "lost_frames", "activity_accuracy", "fps")
+_QUANTITIES = ("mean_mm", "pelvis_aligned_mm", "max_mm", "lost_frames", "activity_accuracy", "fps")
 
 
 def _mean_std(values) -> tuple[float, float]:
@@ -594,12 +594,14 @@ def results_markdown(exp: Experiment, rows: list[dict], summaries: dict, floor: 
               "Errors: mean distance over the 15 joint centres, frames 1.. (frame 0 is the "
               "ground-truth start); lost: error > 150 mm; frames/s: filter time only.", "",
               "| run | method | particles x layers | weighting terms | P | seeds | mean error (mm) "
-              "| max error (mm) | lost frames | activity accuracy (%) | frames/s |",
-              "|---|---|---|---|---|---|---|---|---|---|---|"]
+              "| pelvis-aligned (mm) | max error (mm) | lost frames | activity accuracy (%) | frames/s |",
+              "|---|---|---|---|---|---|---|---|---|---|---|---|"]
     for r in rows:
         lines.append(f"| {r['label']} | {r['method']} | {r['particles']} x {r['layers']} | {r['terms']} | {r['noise_cov']} "
                      f"| {r['n_seeds']} "
-                     f"| {_pm(r['mean_mm'], r['mean_mm_std'], '.1f')} | {_pm(r['max_mm'], r['max_mm_std'], '.1f')} "
+                     f"| {_pm(r['mean_mm'], r['mean_mm_std'], '.1f')} "
+                     f"| {_pm(r['pelvis_aligned_mm'], r['pelvis_aligned_mm_std'], '.1f')} "
+                     f"| {_pm(r['max_mm'], r['max_mm_std'], '.1f')} "
                      f"| {_pm(r['lost_frames'], r['lost_frames_std'], '.1f')} "
                      f"| {_pm(r['activity_accuracy'], r['activity_accuracy_std'], '.1f', 100.0)} "
                      f"| {_pm(r['fps'], r['fps_std'], '.1f')} |")

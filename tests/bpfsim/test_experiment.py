@@ -186,7 +186,8 @@ def test_results_match_the_run_files(tiny):
                     cfg["noise_cov"], cfg["seed"]) \
                 == (spec.method, spec.particles, spec.layers, spec.survival, spec.terms, spec.noise_cov, s)
         assert all(s["complete"] and s["frames"] == 39 for s in sums)
-        for q in ("mean_mm", "max_mm", "lost_frames", "fps") + (("activity_accuracy",) if row["label"] == "hmm" else ()):
+        for q in ("mean_mm", "pelvis_aligned_mm", "max_mm", "lost_frames", "fps") + \
+                (("activity_accuracy",) if row["label"] == "hmm" else ()):
             v = np.array([s[q] for s in sums], float)
             assert float(row[q]) == pytest.approx(v.mean(), rel=1e-12)
             assert float(row[f"{q}_std"]) == pytest.approx(v.std(ddof=1), rel=1e-9, abs=1e-12)
