@@ -76,10 +76,21 @@ def _new_figure(w: float, h: float):
     return Figure(figsize=(w, h), layout="constrained")
 
 
+def config_label(cfg: dict) -> str:
+    """``"hmm 40x5 seed 3"`` from a run config, plus the settings that differ from the paper's
+    (``", P diagonal"``, ``", + coverage"``)."""
+    text = f"{cfg.get('method', '?')} {cfg.get('particles', '?')}x{cfg.get('layers', '?')} seed {cfg.get('seed', '?')}"
+    if cfg.get("noise_cov", "full") != "full":
+        text += f", P {cfg['noise_cov']}"
+    extra = [t for t in cfg.get("terms", ()) if t not in ("edge", "silhouette")]
+    missing = [t for t in ("edge", "silhouette") if "terms" in cfg and t not in cfg["terms"]]
+    text += "".join(f", + {t}" for t in extra) + "".join(f", no {t}" for t in missing)
+    return text
+
+
 def run_label(log) -> str:
-    """``"hmm 40x5 seed 3"`` from a run's recorded config."""
-    cfg = log.run.get("config", {})
-    return f"{cfg.get('method', '?')} {cfg.get('particles', '?')}x{cfg.get('layers', '?')} seed {cfg.get('seed', '?')}"
+    """:func:`config_label` of a run file's recorded config."""
+    return config_label(log.run.get("config", {}))
 
 
 def _as_runs(runs) -> dict:

@@ -3,7 +3,7 @@
 Steps: load (every run file, :func:`bpfsim.runlog.read_run`) -> compute (each
 one's :func:`bpfsim.runlog.summarise`, the numbers ``bpfsim inspect`` gives)
 -> write (a table with one column per run and one row per quantity -- frames,
-mean, median and max error, lost frames, frames/s, activity accuracy,
+mean, median and max error, pelvis-aligned error, lost frames, frames/s, activity accuracy,
 complete -- on stdout, or one JSON object with ``--json``; with ``-o`` also
 one error plot, :func:`bpfsim.figures.compare_figure`).
 
@@ -23,6 +23,7 @@ ROWS = (
     ("mean (mm)", "mean_mm", ".1f"),
     ("median (mm)", "median_mm", ".1f"),
     ("max (mm)", "max_mm", ".1f"),
+    ("pelvis-aligned (mm)", "pelvis_aligned_mm", ".1f"),
     ("lost frames", "lost_frames", "d"),
     ("frames/s", "fps", ".1f"),
     ("activity accuracy (%)", "activity_accuracy", "pct"),
@@ -57,9 +58,10 @@ def _cell(value, fmt: str) -> str:
 
 def format_table(names, configs, summaries) -> str:
     """The side-by-side table: a method row, then :data:`ROWS`."""
+    from bpfsim.figures import config_label
+
     rows = [["", *names],
-            ["method", *[f"{c.get('method')} {c.get('particles')}x{c.get('layers')} seed {c.get('seed')}"
-                         for c in configs]]]
+            ["method", *[config_label(c) for c in configs]]]
     rows += [[title, *[_cell(s.get(key), fmt) for s in summaries]] for title, key, fmt in ROWS]
     widths = [max(len(r[i]) for r in rows) for i in range(len(rows[0]))]
     lines = []

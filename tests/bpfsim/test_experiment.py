@@ -243,8 +243,9 @@ def test_compare_prints_both_runs(tiny, capsys, tmp_path):
     plot = tmp_path / "cmp.png"
     assert main(["compare", str(a), str(h), "-o", str(plot)]) == 0
     out = capsys.readouterr().out
-    assert a.name in out and h.name in out and "apf 8x2 seed 1" in out and "hmm 8x2 seed 1" in out
-    for row in ("frames", "mean (mm)", "median (mm)", "max (mm)", "lost frames", "frames/s",
+    assert a.name in out and h.name in out and "apf 8x2 seed 1, P diagonal" in out
+    assert "hmm 8x2 seed 1, + coverage" in out                # the settings that differ from the paper's
+    for row in ("frames", "mean (mm)", "median (mm)", "max (mm)", "pelvis-aligned (mm)", "lost frames", "frames/s",
                 "activity accuracy (%)", "complete"):
         assert row in out
     sa = summarise(read_run(a))
