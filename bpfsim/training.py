@@ -288,7 +288,10 @@ def cached_array(name: str, inputs, settings: str, compute: Callable[[], np.ndar
 
     if cache is False or cache is None:
         return compute()
-    d = default_cache_dir() if cache is True else Path(cache)
+    try:
+        d = default_cache_dir() if cache is True else Path(cache)
+    except (RuntimeError, KeyError):       # no home folder to find: no cache
+        return compute()
     h = hashlib.sha256(settings.encode())
     code = [Path(__file__), Path(tracker.dynamics.__file__), Path(bpfsim.bodyfit.__file__)]
     code += sorted(Path(bpfsim.mocap.__file__).parent.glob("*.py"))
