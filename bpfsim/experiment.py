@@ -53,6 +53,7 @@ File format
     error_every = 1             #   plot every N-th frame's error (the paper plots every 5th)
     overlay_every = 200         #   overlay every N-th frame (the paper's Fig. 4)
     cameras = [0, 1]            #   cameras of the overlay
+    runs = ["apf", "hmm"]       #   the runs drawn (default every run; the tables always have all)
 
     [[run]]                     # one or more
     label = "apf"               # required: distinct, letters/digits/._- ; names the run files
@@ -88,8 +89,8 @@ Per run label, over the seeds: mean and sample standard deviation
 layers, survival, terms`` (joined by ``+``), ``noise_cov, seeds, n_seeds, complete``, then ``Q`` and ``Q_std`` for
 ``Q`` in ``mean_mm, pelvis_aligned_mm, max_mm, lost_frames, activity_accuracy, fps``; floats are
 written in full (``repr``).  ``results.json`` also holds every seed's summary.
-Figures (first seed): ``figures/error.png`` (every run), ``figures/share-<label>.png``
-(each hmm run), ``figures/overlay.png`` (every run over two cameras).
+Figures (first seed; the runs of ``figures.runs``, default every run): ``figures/error.png``,
+``figures/share-<label>.png`` (each hmm run), ``figures/overlay.png`` (over two cameras).
 """
 
 from __future__ import annotations
@@ -157,11 +158,13 @@ class ModelsSpec:
 
 @dataclass(frozen=True)
 class FiguresSpec:
-    """``[figures]``: frame steps of the error and overlay figures, overlay cameras."""
+    """``[figures]``: frame steps of the error and overlay figures, overlay cameras, and the
+    run labels the figures show (``runs``; None: every run)."""
 
     error_every: int = 1
     overlay_every: int = 200
     cameras: tuple = (0, 1)
+    runs: tuple | None = None
 
 
 @dataclass(frozen=True)
@@ -340,12 +343,16 @@ def parse_experiment(text: str, path, output: Path | None = None) -> Experiment:
     figures = FiguresSpec()
     if "figures" in raw:
         t = _Table(path, "figures", raw["figures"])
-        t.check_keys({"error_every", "overlay_every", "cameras"})
+        t.check_keys({"error_every", "overlay_every", "cameras", "runs"})
         cams = t.get("cameras", (list,), [0, 1])
         if not cams or not all(isinstance(c, int) and not isinstance(c, bool) and c >= 0 for c in cams):
             raise t.error("cameras", f"must be a non-empty list of camera indices >= 0, got {cams!r}")
+        shown = t.get("runs", (list,), None)
+        if shown is not None and (not shown or not all(isinstance(v, str) for v in shown)):
+            raise t.error("runs", f"must be a non-empty list of run labels, got {shown!r}")
         figures = FiguresSpec(error_every=t.integer("error_every", 1, lo=1),
-                              overlay_every=t.integer("overlay_every", 200, lo=1), cameras=tuple(cams))
+                              overlay_every=t.integer("overlay_every", 200, lo=1), cameras=tuple(cams),
+                              runs=None if shown is None else tuple(shown))
 
     runs_raw = top.get("run", (list,), required=True)
     if not runs_raw:
@@ -375,6 +382,10 @@ def parse_experiment(text: str, path, output: Path | None = None) -> Experiment:
         runs.append(RunSpec(label=label, method=method, particles=t.integer("particles", 40, lo=1),
                             layers=t.integer("layers", 5, lo=1), survival=t.number("survival", 0.5, lo=0.0, hi=1.0),
                             terms=terms, noise_cov=noise_cov))
+    unknown = sorted(set(figures.runs or ()) - labels)
+    if unknown:
+        raise ValueError(f"{path}: figures.runs: no [[run]] is labelled {unknown[0]!r} "
+                         f"(labels: {', '.join(sorted(labels))})")
     return Experiment(path=path, name=name, output=out_dir, seeds=tuple(seeds), runs=tuple(runs), scene=scene,
                       sequence=sequence, models=models, pca_floor=floor, frames=frames, figures=figures)
 
@@ -763,12 +774,13 @@ def write_figures(exp: Experiment, logs: dict, sequence, floor: float | None = N
     from bpfsim.figures import error_figure, overlay_figure, share_figure
 
     seed = exp.seeds[0]
-    first = {lab: per[seed] for lab, per in logs.items()}
+    shown = exp.figures.runs
+    first = {lab: per[seed] for lab, per in logs.items() if shown is None or lab in shown}
     d = exp.output / "figures"
     figs = [error_figure(first, d / "error.png", every=exp.figures.error_every, pca_floor=floor,
                          title=f"{exp.name}: error per frame (seed {seed})")]
     for r in exp.runs:
-        if r.method == "hmm":
+        if r.method == "hmm" and r.label in first:
             figs.append(share_figure(first[r.label], d / f"share-{r.label}.png",
                                      title=f"{exp.name}: particles per activity model, {r.label} (seed {seed})"))
     figs.append(overlay_figure(sequence, first, d / "overlay.png", cameras=exp.figures.cameras,

@@ -151,6 +151,8 @@ def test_unknown_key_names_file_and_key(tmp_path, text, key):
     (GOOD + 'terms = ["edge", "shading"]\n', "run[0].terms: must be a non-empty list of names from"),
     (GOOD + "terms = []\n", "run[0].terms: must be a non-empty list"),
     (GOOD + 'noise_cov = "diag"\n', "run[0].noise_cov: must be one of ['full', 'diagonal'], got 'diag'"),
+    (GOOD + '[figures]\nruns = ["b"]\n', "figures.runs: no [[run]] is labelled 'b' (labels: a)"),
+    (GOOD + '[figures]\nruns = []\n', "figures.runs: must be a non-empty list of run labels"),
 ])
 def test_bad_values_name_file_and_key(tmp_path, text, needle):
     with pytest.raises(ValueError) as exc:
@@ -165,6 +167,7 @@ def test_shipped_experiment_files_parse():
         assert [(r.method, r.particles, r.layers) for r in exp.runs] == [("apf", particles, 5), ("hmm", particles, 5)] * 3
         assert [r.terms[-1] for r in exp.runs] == ["silhouette"] * 4 + ["coverage"] * 2
         assert [r.noise_cov for r in exp.runs] == ["full"] * 2 + ["diagonal"] * 2 + ["full"] * 2
+        assert exp.figures.runs == ("apf-diag", "hmm-diag")         # the figures show the paper's pair
         assert exp.scene.is_file() and exp.pca_floor
 
 
@@ -222,6 +225,21 @@ def test_figures_are_pngs(tiny):
     assert sorted(p.name for p in res.figures) == ["error.png", "overlay.png", "share-hmm.png"]
     assert all(p.parent == d and is_png(p) for p in res.figures)
     assert not list(d.glob(".*"))                      # no temporary files left
+
+
+def test_figures_show_only_the_chosen_runs(tiny, tmp_path):
+    import dataclasses
+
+    from bpfsim.experiment import write_figures
+    from bpfsim.seqio import read_sequence
+
+    _, res = tiny
+    exp = dataclasses.replace(res.experiment, output=tmp_path,
+                              figures=dataclasses.replace(res.experiment.figures, runs=("apf",)))
+    logs = {lab: {s: read_run(p) for s, p in per.items()} for lab, per in res.run_files.items()}
+    figs = write_figures(exp, logs, read_sequence(res.sequence_path))
+    assert sorted(p.name for p in figs) == ["error.png", "overlay.png"]      # no hmm run shown: no share plot
+    assert all(is_png(p) for p in figs)
 
 
 def test_rerun_reuses_everything(tiny, capsys):
