@@ -105,3 +105,20 @@ def test_per_joint_and_pelvis_aligned_errors(regress_seq, tmp_path):
     e = joint_errors(dataclasses.replace(log, frames=shifted))
     assert e["pelvis_aligned_mm"] == pytest.approx(0.0, abs=1e-6)
     assert all(v == pytest.approx(1000 * np.hypot(0.1, 0.05)) for v in e["per_joint_mm"].values())
+
+
+def test_track_command_passes_its_settings(regress_seq, tmp_path, capsys):
+    import json
+
+    from bpfsim.cli import main
+
+    out = tmp_path / "cli.mcap"
+    assert main(["track", str(regress_seq.path), "--method", "apf", "--particles", "6", "--layers", "2",
+                 "--frames", "4", "--seed", "3", "--noise-cov", "diagonal", "--terms", "edge,coverage",
+                 "--quiet", "-o", str(out)]) == 0
+    assert json.loads(capsys.readouterr().out.strip().splitlines()[-1])["frames"] == 3
+    cfg = read_run(out).run["config"]
+    assert (cfg["noise_cov"], cfg["terms"], cfg["seed"], cfg["particles"]) == ("diagonal", ["edge", "coverage"], 3, 6)
+    assert main(["track", str(regress_seq.path), "--terms", "edge,shading", "-o", str(tmp_path / "bad.mcap")]) == 2
+    assert "unknown weighting terms ['shading']" in capsys.readouterr().err
+    assert not (tmp_path / "bad.mcap").exists()
