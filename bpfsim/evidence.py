@@ -67,12 +67,8 @@ def edge_kernel(sigma: float = EDGE_SIGMA, ksize: int | None = None) -> tuple[np
     ValueError
         ``sigma <= 0`` or ``ksize`` not an odd integer >= 3.
     """
-    if not (isinstance(sigma, (int, float)) and math.isfinite(sigma) and sigma > 0):
-        raise ValueError(f"edge map: sigma must be a positive number of pixels, got {sigma!r}")
-    if ksize is None:
-        ksize = EDGE_KSIZE
-    if not (isinstance(ksize, int) and ksize >= 3 and ksize % 2 == 1):
-        raise ValueError(f"edge map: ksize must be an odd integer >= 3, got {ksize!r}")
+    sigma = _check_sigma(sigma)
+    ksize = _check_ksize(EDGE_KSIZE if ksize is None else ksize)
     k = cv2.getGaussianKernel(ksize, sigma, cv2.CV_64F).ravel()
     k /= k.sum()
     m = ksize // 2
@@ -82,10 +78,39 @@ def edge_kernel(sigma: float = EDGE_SIGMA, ksize: int | None = None) -> tuple[np
     return k, gain
 
 
-def _check_threshold(threshold) -> float:
-    if not (isinstance(threshold, (int, float)) and math.isfinite(threshold) and threshold > 0):
-        raise ValueError(f"edge map: threshold must be a positive number, got {threshold!r}")
-    return float(threshold)
+# One check per setting, shared by the functions ("edge map: sigma: ...") and by
+# EvidenceSpec ("evidence.sigma: ...", so scene-file errors name the key).
+def _number(value, name: str, where: str) -> float:
+    if isinstance(value, bool) or not isinstance(value, (int, float)) or not math.isfinite(value):
+        raise ValueError(f"{where}{name}: expected a finite number, got {value!r}")
+    return float(value)
+
+
+def _check_threshold(threshold, where: str = "edge map: ") -> float:
+    threshold = _number(threshold, "threshold", where)
+    if threshold <= 0:
+        raise ValueError(f"{where}threshold: must be positive, got {threshold}")
+    return threshold
+
+
+def _check_sigma(sigma, where: str = "edge map: ") -> float:
+    sigma = _number(sigma, "sigma", where)
+    if sigma <= 0:
+        raise ValueError(f"{where}sigma: must be a positive number of pixels, got {sigma}")
+    return sigma
+
+
+def _check_ksize(ksize, where: str = "edge map: ") -> int:
+    if isinstance(ksize, bool) or not isinstance(ksize, int) or ksize < 3 or ksize % 2 == 0:
+        raise ValueError(f"{where}ksize: must be an odd integer >= 3, got {ksize!r}")
+    return ksize
+
+
+def _check_pre_blur(pre_blur, where: str = "edge map: ") -> float:
+    pre_blur = _number(pre_blur, "pre_blur", where)
+    if pre_blur < 0:
+        raise ValueError(f"{where}pre_blur: must be >= 0 px, got {pre_blur}")
+    return pre_blur
 
 
 @dataclass(frozen=True)
@@ -110,20 +135,9 @@ class EvidenceSpec:
     pre_blur: float = 0.0
 
     def __post_init__(self):
-        for key in ("threshold", "sigma", "pre_blur"):
-            v = getattr(self, key)
-            if isinstance(v, bool) or not isinstance(v, (int, float)) or not math.isfinite(v):
-                raise ValueError(f"evidence.{key}: expected a finite number, got {v!r}")
-            object.__setattr__(self, key, float(v))
-        if self.threshold <= 0:
-            raise ValueError(f"evidence.threshold: must be positive, got {self.threshold}")
-        if self.sigma <= 0:
-            raise ValueError(f"evidence.sigma: must be a positive number of pixels, got {self.sigma}")
-        k = self.ksize
-        if isinstance(k, bool) or not isinstance(k, int) or k < 3 or k % 2 == 0:
-            raise ValueError(f"evidence.ksize: must be an odd integer >= 3, got {k!r}")
-        if self.pre_blur < 0:
-            raise ValueError(f"evidence.pre_blur: must be >= 0 px, got {self.pre_blur}")
+        for key, check in (("threshold", _check_threshold), ("sigma", _check_sigma), ("ksize", _check_ksize),
+                           ("pre_blur", _check_pre_blur)):
+            object.__setattr__(self, key, check(getattr(self, key), "evidence."))
 
     @classmethod
     def from_dict(cls, d, source: str = "evidence") -> "EvidenceSpec":
@@ -169,9 +183,8 @@ def edge_map(image: np.ndarray, *, threshold: float = EDGE_THRESHOLD, sigma: flo
         raise ValueError(f"edge map: image must be uint8, got {image.dtype}")
     thr8 = math.sqrt(64.0 * _check_threshold(threshold))
     kernel, gain = edge_kernel(float(sigma), ksize)
-    if not (isinstance(pre_blur, (int, float)) and math.isfinite(pre_blur) and pre_blur >= 0):
-        raise ValueError(f"edge map: pre_blur must be a number of pixels >= 0, got {pre_blur!r}")
-    one = lambda grey: _edge_map_one(grey, thr8, kernel, gain, float(pre_blur))   # noqa: E731
+    pre_blur = _check_pre_blur(pre_blur)
+    one = lambda grey: _edge_map_one(grey, thr8, kernel, gain, pre_blur)   # noqa: E731
     if image.ndim == 3 and image.shape[-1] == 3:
         return one(cv2.cvtColor(image, cv2.COLOR_RGB2GRAY))
     if image.ndim == 2:

@@ -44,6 +44,7 @@ from pathlib import Path
 import numpy as np
 
 from bpfsim.fileio import atomic_open
+from bpfsim.seqio import label_spans
 
 __all__ = ["error_figure", "share_figure", "overlay_figure", "compare_figure", "run_figures",
            "run_label", "label_spans", "find_sequence", "save_figure"]
@@ -126,17 +127,6 @@ def _ordinal(n: int) -> str:
     """``1st``, ``2nd``, ``3rd``, ``5th``, ``11th``, ``200th``."""
     suffix = "th" if 10 <= n % 100 <= 20 else {1: "st", 2: "nd", 3: "rd"}.get(n % 10, "th")
     return f"{n}{suffix}"
-
-
-def label_spans(labels) -> list[tuple[str, int, int]]:
-    """Runs of equal labels: ``[(label, first, stop), ...]`` with ``stop`` exclusive."""
-    spans, start = [], 0
-    labels = list(labels)
-    for i in range(1, len(labels) + 1):
-        if i == len(labels) or labels[i] != labels[start]:
-            spans.append((labels[start], start, i))
-            start = i
-    return spans
 
 
 def _frame_labels(log) -> list:

@@ -73,7 +73,7 @@ import cv2
 import numpy as np
 
 __all__ = ["SOFTWARE", "SequenceWriter", "EncodedFrame", "encode_frame", "encode_png", "encode_image", "decode_png",
-           "Sequence", "read_sequence", "sequence_info", "Frame", "read_frame", "JsonDecoderFactory", "IMAGE_KINDS", "PNG_PARAMS"]
+           "Sequence", "read_sequence", "sequence_info", "label_spans", "Frame", "read_frame", "JsonDecoderFactory", "IMAGE_KINDS", "PNG_PARAMS"]
 
 try:
     SOFTWARE = f"bpf {version('bpf')}"
@@ -436,6 +436,17 @@ class Sequence:
         return len(self.cameras)
 
 
+def label_spans(labels) -> list[tuple[str, int, int]]:
+    """Runs of equal labels: ``[(label, first, stop), ...]`` with ``stop`` exclusive."""
+    spans, start = [], 0
+    labels = list(labels)
+    for i in range(1, len(labels) + 1):
+        if i == len(labels) or labels[i] != labels[start]:
+            spans.append((labels[start], start, i))
+            start = i
+    return spans
+
+
 def sequence_info(path) -> dict:
     """What a sequence file holds, from its metadata and summary only (no image is decoded).
 
@@ -462,12 +473,6 @@ def sequence_info(path) -> dict:
     sm = meta["sequence"]
     scene = json.loads(meta.get("scene", {}).get("json", "{}"))
     labels = json.loads(sm["labels"])
-    segments = []
-    for f, lab in enumerate(labels):
-        if segments and segments[-1][0] == lab:
-            segments[-1][2] = f
-        else:
-            segments.append([lab, f, f])
     F, fps = int(sm["frame_count"]), float(sm["fps"])
     cams = json.loads(meta["cameras"]["json"])
     from tracker.camera import Camera
@@ -477,7 +482,7 @@ def sequence_info(path) -> dict:
         "duration_s": F / fps, "width": int(sm["width"]), "height": int(sm["height"]),
         "cameras": [{"name": d["name"], "centre_m": Camera.from_dict(d).centre.round(3).tolist()} for d in cams],
         "activities": {lab: labels.count(lab) for lab in dict.fromkeys(labels)},
-        "segments": segments,
+        "segments": [[lab, first, stop - 1] for lab, first, stop in label_spans(labels)],
         "image_format": (scene.get("render") or {}).get("image_format", "png"),
         "degradations": scene.get("degradations"), "evidence": scene.get("evidence"),
         "software": sm.get("software"), "size_mb": path.stat().st_size / 1e6,

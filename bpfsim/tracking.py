@@ -42,7 +42,7 @@ import numpy as np
 
 from tracker import body as B
 from tracker.apf import AnnealedPF
-from tracker.dynamics import noise_covariance
+from tracker.dynamics import check_noise_cov, noise_covariance
 from tracker.weighting import DEFAULT_TERMS, Evidence, check_terms, log_weights
 
 __all__ = ["RunConfig", "RunResult", "track_sequence", "summarise_frames", "activity_accuracy", "LOST_MM"]
@@ -74,7 +74,7 @@ class RunConfig:
             raise ValueError(f"survival rate must lie in (0, 1), got {self.survival}")
         # a list (as JSON gives it back) or one name is fine; unknown names are not
         object.__setattr__(self, "terms", check_terms(self.terms))
-        noise_covariance(np.eye(1), self.noise_cov)          # refuses an unknown form
+        check_noise_cov(self.noise_cov)
         if self.method == "hmm" and not self.models:
             raise ValueError("method 'hmm' needs trained activity models (--models DIR; see 'bpfsim train')")
 

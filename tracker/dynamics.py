@@ -23,10 +23,17 @@ from typing import Protocol
 
 import numpy as np
 
-__all__ = ["Dynamics", "GaussianDynamics", "NOISE_COVS", "noise_covariance"]
+__all__ = ["Dynamics", "GaussianDynamics", "NOISE_COVS", "check_noise_cov", "noise_covariance"]
 
 #: structures of the dispersion covariance P (see :func:`noise_covariance`)
 NOISE_COVS = ("full", "diagonal")
+
+
+def check_noise_cov(form) -> str:
+    """``form`` if it is one of :data:`NOISE_COVS`, else ``ValueError``."""
+    if form not in NOISE_COVS:
+        raise ValueError(f"unknown noise covariance form {form!r}; choose one of {list(NOISE_COVS)}")
+    return form
 
 
 def noise_covariance(P: np.ndarray, form: str = "full") -> np.ndarray:
@@ -40,10 +47,8 @@ def noise_covariance(P: np.ndarray, form: str = "full") -> np.ndarray:
     ``bodytrack`` (a standard deviation per pose parameter).  Darby et al.
     only say P is "estimated" from training data.
     """
-    if form not in NOISE_COVS:
-        raise ValueError(f"unknown noise covariance form {form!r}; choose one of {list(NOISE_COVS)}")
     P = np.asarray(P, float)
-    if form == "full":
+    if check_noise_cov(form) == "full":
         return P
     return np.diagonal(P, axis1=-2, axis2=-1)[..., :, None] * np.eye(P.shape[-1])
 
