@@ -477,7 +477,7 @@ def ensure_models(exp: Experiment, fresh: bool = False, progress: bool = True) -
     _say(progress, f"[models] training {', '.join(paths)} from {n} clips "
                    f"({spec.states} states, eta {spec.eta}, seed {spec.seed}) -> {out}")
     clips = {a: [load_training_clip(p) for p in ps] for a, ps in paths.items()}
-    from tqdm import tqdm
+    from bpfsim.progress import progress as progress_bar
 
     bars: dict = {}
 
@@ -487,8 +487,8 @@ def ensure_models(exp: Experiment, fresh: bool = False, progress: bool = True) -
         if act not in bars:
             for b in bars.values():
                 b.close()
-            bars[act] = tqdm(desc=f"train {act} (Baum-Welch, at most {spec.max_iter} iterations)", unit="iter",
-                             file=sys.stderr, leave=True)
+            bars[act] = progress_bar(desc=f"train {act} (Baum-Welch, at most {spec.max_iter} iterations)", unit="iter",
+                                     file=sys.stderr, leave=True)
         bars[act].update(1)
         bars[act].set_postfix_str(f"loglik {ll:.1f}", refresh=False)
 
@@ -705,7 +705,7 @@ def run_experiment(exp: Experiment, fresh: bool = False, progress: bool = True,
     fresh : bool
         Render, train and track again even where outputs could be reused.
     progress : bool
-        Step headers and tqdm bars on stderr.
+        Step headers and progress (bars on a terminal, plain lines in a log) on stderr.
     figures : bool
         Write the figures.
     """

@@ -169,7 +169,7 @@ def generate(spec, out_path, *, frames: int | None = None, renderer=None, worker
         Threads for degrade + evidence + encode; 0 runs them in the calling thread, one
         frame after the other (no overlap with rendering).
     progress : bool, optional
-        Show a tqdm progress bar (on stderr).
+        Show progress on stderr (:func:`bpfsim.progress.progress`: a bar on a terminal, plain lines in a log).
     stats : GenerateStats, optional
         Filled with timings.
     prepared : Prepared, optional
@@ -187,8 +187,7 @@ def generate(spec, out_path, *, frames: int | None = None, renderer=None, worker
     ImportError
         The pyrender backend without pyrender/OSMesa.
     """
-    from tqdm import tqdm
-
+    from bpfsim.progress import progress as progress_bar
     from bpfsim.seqio import SequenceWriter
     from tracker.body import joint_centres
 
@@ -219,7 +218,7 @@ def generate(spec, out_path, *, frames: int | None = None, renderer=None, worker
         renderer = make_renderer(spec.render.backend)
     out_path.parent.mkdir(parents=True, exist_ok=True)
     pending: deque = deque()
-    bar = tqdm(total=F, unit="frame", desc=spec.name, disable=not progress, leave=False)
+    bar = progress_bar(total=F, unit="frame", desc=spec.name, disable=not progress, leave=False)
     pool = ThreadPoolExecutor(max_workers=max(workers, 1), thread_name_prefix="bpfsim-generate")
     try:
         with SequenceWriter(out_path, scene_toml=spec.text, scene=spec.to_dict(), body=motion.body,

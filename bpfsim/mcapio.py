@@ -13,6 +13,21 @@ MCAP files here carry two kinds of channel:
 finished) or as a stream (flushed after every frame: a killed run leaves a
 file readable up to its last complete chunk).  :func:`read_mcap` reads both,
 and also a truncated stream, saying whether the file was complete.
+
+Header convention
+-----------------
+Every file the harness writes, sequence or run, has the same MCAP header:
+profile :data:`PROFILE` (``"bpf"``: our own channel layout, documented in
+:mod:`bpfsim.seqio` and :mod:`bpfsim.runlog`; what kind of file it is is in
+the metadata, ``sequence`` or ``run``) and library :data:`LIBRARY`
+(``"bpf <version>; mcap <version>"``, the harness and the MCAP writer).
+
+Integrity
+---------
+Chunk CRCs (of the uncompressed chunk) and the data-section CRC (in the
+``DataEnd`` record) are written; :func:`read_mcap` checks both as it reads
+(CRC-32 runs at memory speed, a few ms per 100 MB), so a corrupt file is
+reported, not decoded into garbage.
 """
 
 from __future__ import annotations
@@ -24,7 +39,40 @@ from pathlib import Path
 
 from mcap.writer import CompressionType, Writer
 
-__all__ = ["McapOut", "McapContent", "read_mcap"]
+__all__ = ["McapOut", "McapContent", "read_mcap", "PROFILE", "LIBRARY", "header"]
+
+
+def _versions() -> tuple[str, str]:
+    from importlib.metadata import PackageNotFoundError, version
+
+    try:
+        bpf = version("bpf")
+    except PackageNotFoundError:  # running from a tree that is not installed
+        bpf = "0.1.0"
+    try:
+        mcap = version("mcap")
+    except PackageNotFoundError:  # pragma: no cover - mcap is a dependency
+        mcap = "unknown"
+    return bpf, mcap
+
+
+#: MCAP header ``profile`` of every file the harness writes
+PROFILE = "bpf"
+#: MCAP header ``library``: the harness and the MCAP writer, with versions
+LIBRARY = "bpf {}; mcap {}".format(*_versions())
+
+
+def header(path) -> tuple[str, str]:
+    """``(profile, library)`` of an MCAP file's header record."""
+    from mcap.records import Header
+    from mcap.stream_reader import StreamReader
+
+    with open(path, "rb") as f:
+        for rec in StreamReader(f).records:
+            if isinstance(rec, Header):
+                return rec.profile, rec.library
+            break
+    raise ValueError(f"{path}: no MCAP header record")
 
 
 class McapOut:
@@ -39,17 +87,23 @@ class McapOut:
         write in place and flush often.
     chunk_size : int
         Bytes per chunk; smaller chunks lose less of a killed streaming run.
+    compression : mcap.writer.CompressionType
+        Chunk compression.
+
+    The header is always :data:`PROFILE` / :data:`LIBRARY` (one convention for
+    every file), and the chunk and data-section CRCs are written.
     """
 
-    def __init__(self, path, atomic: bool = True, chunk_size: int = 1 << 20, profile: str = "",
-                 compression: CompressionType = CompressionType.ZSTD, library: str = "bpf"):
+    def __init__(self, path, atomic: bool = True, chunk_size: int = 1 << 20,
+                 compression: CompressionType = CompressionType.ZSTD):
         self.path = Path(path)
         self.atomic = atomic
         self.tmp = self.path.with_name(f".{self.path.name}.partial") if atomic else self.path
         self.path.parent.mkdir(parents=True, exist_ok=True)
         self._f = open(self.tmp, "wb")
-        self._w = Writer(self._f, chunk_size=chunk_size, compression=compression)
-        self._w.start(profile=profile, library=library)
+        self._w = Writer(self._f, chunk_size=chunk_size, compression=compression,
+                         enable_crcs=True, enable_data_crcs=True)
+        self._w.start(profile=PROFILE, library=LIBRARY)
         self._schemas: dict = {}
         self._closed = False
 
@@ -59,6 +113,15 @@ class McapOut:
             self._schemas[schema_name] = self._w.register_schema(
                 name=schema_name, encoding="jsonschema", data=json.dumps(schema).encode())
         return self._w.register_channel(topic=topic, message_encoding="json",
+                                        schema_id=self._schemas[schema_name])
+
+    def raw_channel(self, topic: str, schema_name: str, schema_encoding: str, schema_data: bytes,
+                    message_encoding: str) -> int:
+        """Register a channel with a schema given as bytes (e.g. copied from another MCAP file)."""
+        if schema_name not in self._schemas:
+            self._schemas[schema_name] = self._w.register_schema(
+                name=schema_name, encoding=schema_encoding, data=schema_data)
+        return self._w.register_channel(topic=topic, message_encoding=message_encoding,
                                         schema_id=self._schemas[schema_name])
 
     def proto_channel(self, topic: str, message_class) -> int:
@@ -157,6 +220,10 @@ def read_mcap(path, topics=None, decode_proto: bool = True) -> McapContent:
         Only keep these topics.
     decode_proto : bool
         Decode protobuf messages (else keep raw bytes).
+
+    Chunk and data-section CRCs are checked where the file has them: a
+    mismatch stops reading there, with ``error`` saying so (``complete`` is
+    then False).
     """
     from mcap.exceptions import McapError
     from mcap.records import Channel, Footer, Message, Metadata, Schema
@@ -167,7 +234,7 @@ def read_mcap(path, topics=None, decode_proto: bool = True) -> McapContent:
     schemas, channels, decoders = {}, {}, {}
     with open(path, "rb") as f:
         try:
-            for rec in StreamReader(f, skip_magic=False).records:
+            for rec in StreamReader(f, skip_magic=False, validate_crcs=True).records:
                 if isinstance(rec, Schema):
                     schemas[rec.id] = rec
                 elif isinstance(rec, Channel):

@@ -6,17 +6,37 @@ A run file holds
   version, the sequence it tracked and the model names; ``body_model``;
   ``cameras``; and, written last, ``run_end`` with the summary -- its absence
   means the run did not finish;
+* copied from the sequence, byte for byte, at t = 0: ``/tf``
+  (``foxglove.FrameTransforms``, ``world`` -> ``cam{i}``) and every
+  ``/cam{i}/calibration`` (``foxglove.CameraCalibration``), so that a run file
+  alone places the cameras in Foxglove or Rerun;
 * per frame (log time = frame / fps):
 
   - ``/run/frame`` (JSON): frame index, estimated and true 31-D
-    configuration, estimated and true 15 joint centres (m), error (mm),
+    configuration (the estimate is ``null`` for a scored tracker that gave
+    joints only), estimated and true 15 joint centres (m), error (mm),
     effective sample size, beta and best log-likelihood per layer, filter
     time (s), activity share per model (raw and smoothed), the activity it
     points to and the sequence's label;
+  - ``/run/joints`` and ``/run/truth_joints`` (``foxglove.PointCloud``, frame
+    ``world``): the 15 estimated (orange) and true (green) joint centres as
+    float32 ``x, y, z`` (m) and uint8 ``red, green, blue, alpha``; Rerun maps
+    this schema to ``Points3D`` and Foxglove draws it in its 3-D panel;
   - ``/run/scene`` (``foxglove.SceneUpdate``): the true (green) and estimated
     (orange) cone bodies as truncated cones (``CylinderPrimitive`` with
     ``bottom_scale``/``top_scale``) in the ``world`` frame, so Foxglove shows
-    the tracking in 3-D beside the camera images.
+    the tracking in 3-D beside the camera images (Rerun does not draw
+    ``SceneUpdate``; it shows the joints instead).
+
+Why ``/run/frame`` stays JSON: it is the harness's own record, not something
+a viewer draws -- about twenty fields whose lengths depend on the run (one
+entry per annealing layer, one share per activity model, NaN as ``null``),
+read back by ``inspect``, ``compare``, the figures and the regression check.
+JSON keeps it self-describing (the JSON Schema is in the file), readable by
+any language without generated code, and Foxglove's Raw Messages and Plot
+panels read it directly; at about 2 kB a frame it is a small part of a run
+file.  Everything a viewer should draw (cones, joints, cameras) is in
+Foxglove protobuf schemas.
 
 The file is written in small chunks and flushed every frame, so a crashed or
 killed run is readable up to its last complete chunk; :func:`read_run` reports
@@ -25,7 +45,8 @@ such a file as incomplete.
 
 from __future__ import annotations
 
-from dataclasses import asdict, dataclass
+from dataclasses import asdict, dataclass, is_dataclass
+from pathlib import Path
 
 import numpy as np
 
@@ -33,7 +54,7 @@ from bpfsim import __version__
 from bpfsim.mcapio import McapOut, read_mcap
 from tracker import body as B
 
-__all__ = ["RunWriter", "RunLog", "read_run", "summarise", "joint_errors"]
+__all__ = ["RunWriter", "RunLog", "read_run", "summarise", "joint_errors", "joints_cloud", "cloud_points", "copy_static"]
 
 FRAME_SCHEMA = {
     "type": "object",
@@ -58,6 +79,76 @@ FRAME_SCHEMA = {
 
 TRUTH_RGBA = (0.2, 0.8, 0.3, 0.5)
 ESTIMATE_RGBA = (1.0, 0.55, 0.1, 0.8)
+
+#: topics copied verbatim from the sequence file (``/cam{i}/calibration`` for every camera, and ``/tf``)
+STATIC_TOPICS = ("/tf",)
+
+
+def joints_cloud(joints: np.ndarray, rgba, t_ns: int):
+    """A ``foxglove.PointCloud`` of joint centres ``(J, 3)`` m in the ``world`` frame.
+
+    Fields: float32 ``x, y, z`` at byte offsets 0, 4, 8, uint8 ``red, green,
+    blue, alpha`` at 12..15; 16 bytes a point.
+    """
+    from foxglove_schemas_protobuf.PackedElementField_pb2 import PackedElementField
+    from foxglove_schemas_protobuf.PointCloud_pb2 import PointCloud
+
+    j = np.asarray(joints, float).reshape(-1, 3)
+    rec = np.zeros(len(j), dtype=[("xyz", "<f4", 3), ("rgba", "u1", 4)])
+    rec["xyz"] = j
+    rec["rgba"] = np.round(np.asarray(rgba, float) * 255).astype(np.uint8)
+    msg = PointCloud(frame_id="world", point_stride=rec.itemsize, data=rec.tobytes())
+    msg.timestamp.FromNanoseconds(t_ns)
+    msg.pose.orientation.w = 1.0
+    f32, u8 = PackedElementField.NumericType.FLOAT32, PackedElementField.NumericType.UINT8
+    for name, offset, kind in (("x", 0, f32), ("y", 4, f32), ("z", 8, f32),
+                               ("red", 12, u8), ("green", 13, u8), ("blue", 14, u8), ("alpha", 15, u8)):
+        msg.fields.add(name=name, offset=offset, type=kind)
+    return msg
+
+
+def cloud_points(msg) -> np.ndarray:
+    """The ``(N, 3)`` float positions of a :func:`joints_cloud` message."""
+    rec = np.frombuffer(msg.data, dtype=[("xyz", "<f4", 3), ("rgba", "u1", 4)])
+    return rec["xyz"].astype(float)
+
+
+def copy_static(out: McapOut, sequence_path) -> list[str]:
+    """Copy ``/tf`` and every ``/cam{i}/calibration`` message of a sequence file into ``out``.
+
+    Returns the topics copied.  Uses the sequence's index, so only the first
+    chunk is read (the static messages are at t = 0).
+
+    Raises
+    ------
+    ValueError
+        The sequence file cannot be read or has no ``/tf``.
+    """
+    from mcap.reader import make_reader
+
+    path = Path(sequence_path)
+    try:
+        with open(path, "rb") as f:
+            reader = make_reader(f)
+            summary = reader.get_summary()
+            if summary is None:
+                raise ValueError("no summary section")
+            topics = sorted(c.topic for c in summary.channels.values()
+                            if c.topic in STATIC_TOPICS or (c.topic.startswith("/cam") and c.topic.endswith("/calibration")))
+            channels = {}
+            for schema, channel, message in reader.iter_messages(topics=topics):
+                if channel.topic not in channels:
+                    channels[channel.topic] = out.raw_channel(channel.topic, schema.name, schema.encoding,
+                                                              schema.data, channel.message_encoding)
+                out.write(channels[channel.topic], message.log_time, message.data, message.sequence)
+    except (OSError, ValueError) as exc:
+        raise ValueError(f"{path}: cannot copy the cameras (/tf, calibrations) from the sequence: {exc}") from exc
+    except Exception as exc:  # mcap's own errors on a damaged file
+        raise ValueError(f"{path}: cannot copy the cameras (/tf, calibrations) from the sequence: "
+                         f"{type(exc).__name__}: {exc}") from exc
+    if "/tf" not in channels:
+        raise ValueError(f"{path}: the sequence has no /tf message to copy")
+    return sorted(channels)
 
 
 def _list(a):
@@ -94,9 +185,26 @@ def cone_scene(model: B.BodyModel, x: np.ndarray, entity_id: str, rgba, t_ns: in
 
 
 class RunWriter:
-    """Streams one run to an MCAP file; use as a context manager or call :meth:`close`."""
+    """Streams one run to an MCAP file; use as a context manager or call :meth:`close`.
 
-    def __init__(self, path, config, sequence, model_names, sequence_path: str = ""):
+    Parameters
+    ----------
+    path : path-like
+        Run file to write.
+    config : RunConfig or dict
+        The settings recorded as ``run.config`` (a dict for runs that no
+        :class:`~bpfsim.tracking.RunConfig` describes, such as scored outside results).
+    sequence : bpfsim.seqio.Sequence
+        The tracked sequence; its file (``sequence.path``) gives ``/tf`` and the calibrations.
+    model_names : sequence of str
+    sequence_path : str
+        Recorded as ``run.sequence`` (defaults to ``sequence.path``).
+    extra : dict, optional
+        More entries for the ``run`` metadata record.
+    """
+
+    def __init__(self, path, config, sequence, model_names, sequence_path: str = "", extra: dict | None = None):
+        from foxglove_schemas_protobuf.PointCloud_pb2 import PointCloud
         from foxglove_schemas_protobuf.SceneUpdate_pb2 import SceneUpdate
 
         self.fps = float(sequence.fps)
@@ -105,23 +213,34 @@ class RunWriter:
         self.labels = list(sequence.labels)
         self.truth = np.asarray(sequence.gt_config)
         self.truth_joints = np.asarray(sequence.gt_joints)
-        self.out = McapOut(path, atomic=False, chunk_size=32 * 1024, profile="bpf-run")
-        self.out.metadata("run", {"config": asdict(config), "seed": config.seed,
-                                  "software": f"bpf {__version__}", "sequence": str(sequence_path),
-                                  "model_names": list(self.model_names), "fps": self.fps})
-        self.out.metadata("body_model", self.body.to_dict())
-        self.out.metadata("cameras", {"cameras": [c.to_dict() for c in sequence.cameras]})
-        self._frame = self.out.json_channel("/run/frame", "bpf.RunFrame", FRAME_SCHEMA)
-        self._scene = self.out.proto_channel("/run/scene", SceneUpdate)
+        cfg = asdict(config) if is_dataclass(config) else dict(config)
+        seq_file = getattr(sequence, "path", None) or sequence_path
+        self.out = McapOut(path, atomic=False, chunk_size=32 * 1024)
+        try:
+            self.out.metadata("run", {"config": cfg, "seed": cfg.get("seed"),
+                                      "software": f"bpf {__version__}", "sequence": str(sequence_path or seq_file),
+                                      "model_names": list(self.model_names), "fps": self.fps, **(extra or {})})
+            self.out.metadata("body_model", self.body.to_dict())
+            self.out.metadata("cameras", {"cameras": [c.to_dict() for c in sequence.cameras]})
+            copy_static(self.out, seq_file)
+            self._frame = self.out.json_channel("/run/frame", "bpf.RunFrame", FRAME_SCHEMA)
+            self._joints = self.out.proto_channel("/run/joints", PointCloud)
+            self._truth_joints = self.out.proto_channel("/run/truth_joints", PointCloud)
+            self._scene = self.out.proto_channel("/run/scene", SceneUpdate)
+        except BaseException:
+            self.out.abort()
+            Path(path).unlink(missing_ok=True)
+            raise
         self._SceneUpdate = SceneUpdate
 
     def frame(self, t: int, rec: dict) -> None:
         """Write frame ``t`` (the ``record`` of :func:`bpfsim.tracking.track_sequence`)."""
         t_ns = int(round(t / self.fps * 1e9))
         names = self.model_names
+        est = rec.get("estimate")
         msg = {
             "frame": t,
-            "estimate": _list(rec["estimate"]),
+            "estimate": None if est is None else _list(est),
             "truth": _list(self.truth[t]),
             "joints": np.round(rec["joints"], 6).tolist(),
             "truth_joints": np.round(self.truth_joints[t], 6).tolist(),
@@ -133,10 +252,13 @@ class RunWriter:
             "activity": rec["activity"],
             "label": self.labels[t] if t < len(self.labels) else "",
         }
-        self.out.write_json(self._frame, t_ns, msg)
+        self.out.write_json(self._frame, t_ns, msg, t)
+        self.out.write_proto(self._joints, t_ns, joints_cloud(rec["joints"], ESTIMATE_RGBA, t_ns), t)
+        self.out.write_proto(self._truth_joints, t_ns, joints_cloud(self.truth_joints[t], TRUTH_RGBA, t_ns), t)
         upd = self._SceneUpdate()
         upd.entities.append(cone_scene(self.body, self.truth[t], "truth", TRUTH_RGBA, t_ns))
-        upd.entities.append(cone_scene(self.body, rec["estimate"], "estimate", ESTIMATE_RGBA, t_ns))
+        if est is not None:
+            upd.entities.append(cone_scene(self.body, est, "estimate", ESTIMATE_RGBA, t_ns))
         self.out.write_proto(self._scene, t_ns, upd)
         self.out.flush()
 

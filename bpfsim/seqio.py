@@ -254,7 +254,7 @@ class SequenceWriter:
         self._scene_toml, self._scene, self._body = scene_toml, scene, body
         # PNG payloads do not compress further: no chunk compression
         self._out = McapOut(self.path, atomic=True, chunk_size=4 * 1024 * 1024,
-                            compression=CompressionType.NONE, library=SOFTWARE)
+                            compression=CompressionType.NONE)
         self.tmp = self._out.tmp
         self._done = False
         try:
