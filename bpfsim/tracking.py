@@ -21,6 +21,14 @@ Methods
     The behaviour-based method: HMM synthesis in the activity spaces of a
     trained :class:`tracker.activity.ActivityModels`; the particles' share per
     model, smoothed over the previous 0.2 s, is the activity classifier.
+``hybrid``
+    Beyond the paper (its section 4 suggests combining the activity models
+    with standard APF): the HMM method for the first ``layers -
+    refine_layers`` layers of every frame, then ``refine_layers`` layers of
+    full-space dispersion with APF's P (:class:`tracker.hybrid.HybridDynamics`),
+    so the estimate is no longer confined to the eta-dimensional activity
+    space.  Same budget (particles x layers) as the other two; the activity
+    classifier works as for ``hmm``.
 
 Two settings apply to both methods: ``noise_cov`` -- the dispersion
 covariance as estimated (``"full"``) or only its diagonal (``"diagonal"``,
@@ -47,7 +55,7 @@ from tracker.weighting import DEFAULT_TERMS, Evidence, check_terms, log_weights
 
 __all__ = ["RunConfig", "RunResult", "track_sequence", "summarise_frames", "activity_accuracy", "LOST_MM"]
 
-METHODS = ("apf", "hmm")
+METHODS = ("apf", "hmm", "hybrid")
 
 
 @dataclass(frozen=True)
@@ -64,6 +72,7 @@ class RunConfig:
     smooth_s: float = 0.2              # activity-share smoothing window, s
     terms: tuple = DEFAULT_TERMS       # weighting-function error terms (tracker.weighting.TERMS)
     noise_cov: str = "full"            # structure of the dispersion covariance P: "full" or "diagonal"
+    refine_layers: int = 2             # hybrid: final layers per frame that refine in the full 31-D space
 
     def __post_init__(self):
         if self.method not in METHODS:
@@ -75,8 +84,11 @@ class RunConfig:
         # a list (as JSON gives it back) or one name is fine; unknown names are not
         object.__setattr__(self, "terms", check_terms(self.terms))
         check_noise_cov(self.noise_cov)
-        if self.method == "hmm" and not self.models:
-            raise ValueError("method 'hmm' needs trained activity models (--models DIR; see 'bpfsim train')")
+        if self.method in ("hmm", "hybrid") and not self.models:
+            raise ValueError(f"method {self.method!r} needs trained activity models (--models DIR; see 'bpfsim train')")
+        if self.method == "hybrid" and not 1 <= self.refine_layers < self.layers:
+            raise ValueError(f"hybrid needs 1 <= refine_layers < layers, got refine_layers={self.refine_layers}, "
+                             f"layers={self.layers}")
 
 
 @dataclass
@@ -195,7 +207,12 @@ def _dynamics(config: RunConfig, sequence, training_P):
         raise ValueError(f"{sequence.path}: the sequence names no MoCap clips, so the subject's "
                          "mean pose for the activity space cannot be found")
     mean = tracked_subject_mean(models, clips)
-    return HMMDynamics.from_models(models, subject_mean=mean, noise_cov=config.noise_cov)
+    hmm = HMMDynamics.from_models(models, subject_mean=mean, noise_cov=config.noise_cov)
+    if config.method == "hybrid":
+        from tracker.hybrid import HybridDynamics
+
+        return HybridDynamics(hmm, noise_covariance(models.P_full, config.noise_cov), config.refine_layers)
+    return hmm
 
 
 def track_sequence(sequence, config: RunConfig, P: np.ndarray | None = None,

@@ -10,8 +10,11 @@ from pathlib import Path
 def add_parser(sub) -> None:
     p = sub.add_parser("track", help="track a sequence file and write a run file")
     p.add_argument("sequence", type=Path, help="sequence MCAP from 'bpfsim generate'")
-    p.add_argument("--method", choices=["apf", "hmm"], default="apf",
-                   help="standard APF in 31-D, or HMM-guided dispersion (needs --models)")
+    p.add_argument("--method", choices=["apf", "hmm", "hybrid"], default="apf",
+                   help="standard APF in 31-D, HMM-guided dispersion (needs --models), or hybrid: "
+                        "HMM-guided layers, then full-space refinement layers (needs --models)")
+    p.add_argument("--refine-layers", type=int, default=2,
+                   help="hybrid: final layers per frame that refine in the full 31-D space (default 2)")
     p.add_argument("--models", type=Path, default=None, help="trained activity models ('bpfsim train')")
     p.add_argument("--particles", type=int, default=40, help="particles per layer")
     p.add_argument("--layers", type=int, default=5, help="annealing layers R")
@@ -32,7 +35,7 @@ def add_parser(sub) -> None:
 def run_tracking(sequence_path: Path, output: Path, method: str = "apf", models: Path | None = None,
                  particles: int = 40, layers: int = 5, survival: float = 0.5, seed: int | None = None,
                  frames: int | None = None, quiet: bool = True, sequence=None, config=None,
-                 terms=None, noise_cov: str = "full") -> dict:
+                 terms=None, noise_cov: str = "full", refine_layers: int = 2) -> dict:
     """Load -> track -> write; returns the run summary.
 
     ``sequence`` reuses a loaded sequence; ``config`` (a RunConfig) replaces
@@ -51,6 +54,7 @@ def run_tracking(sequence_path: Path, output: Path, method: str = "apf", models:
             seed = int(np.random.SeedSequence().entropy % (2**31))
         config = RunConfig(method=method, particles=particles, layers=layers, survival=survival, seed=seed,
                            models=str(models) if models else None, noise_cov=noise_cov,
+                           refine_layers=refine_layers,
                            terms=DEFAULT_TERMS if terms is None else terms)
     method, particles, layers, models = config.method, config.particles, config.layers, config.models
     seq = sequence if sequence is not None else read_sequence(sequence_path)
@@ -84,6 +88,6 @@ def run(args) -> int:
     summary = run_tracking(args.sequence, args.output, args.method, args.models, args.particles,
                            args.layers, args.survival, args.seed, args.frames, quiet=args.quiet,
                            terms=None if args.terms is None else [t.strip() for t in args.terms.split(",") if t.strip()],
-                           noise_cov=args.noise_cov)
+                           noise_cov=args.noise_cov, refine_layers=args.refine_layers)
     print(json.dumps(summary))
     return 0
