@@ -22,6 +22,7 @@ COMMANDS = {
     "track": "track",
     "inspect": "inspect",
     "compare": "compare",
+    "score": "score",
     "experiment": "experiment",
     "demo": "demo",
 }

@@ -48,6 +48,7 @@ from functools import partial
 
 import numpy as np
 
+from bpfsim.plugin import is_plugin
 from tracker import body as B
 from tracker.apf import AnnealedPF
 from tracker.dynamics import check_noise_cov, noise_covariance
@@ -75,8 +76,9 @@ class RunConfig:
     refine_layers: int = 2             # hybrid: final layers per frame that refine in the full 31-D space
 
     def __post_init__(self):
-        if self.method not in METHODS:
-            raise ValueError(f"unknown method {self.method!r}; choose one of {list(METHODS)}")
+        if self.method not in METHODS and not is_plugin(self.method):
+            raise ValueError(f"unknown method {self.method!r}; choose one of {list(METHODS)}, "
+                             "or a tracker plug-in named as package.module:Factory (bpfsim.plugin)")
         if self.particles < 1 or self.layers < 1:
             raise ValueError(f"need particles >= 1 and layers >= 1, got {self.particles}, {self.layers}")
         if not 0.0 < self.survival < 1.0:
@@ -233,6 +235,10 @@ def track_sequence(sequence, config: RunConfig, P: np.ndarray | None = None,
     """
     from bpfsim.training import default_dispersion
 
+    if is_plugin(config.method):          # a tracker plug-in (bpfsim.plugin) instead of the APF
+        from bpfsim.plugin import track_plugin
+
+        return track_plugin(sequence, config, on_frame=on_frame, stop=stop)
     if config.method == "apf" and P is None:
         P = default_dispersion(config.models)
     model = sequence.body

@@ -6,13 +6,16 @@ import json
 import sys
 from pathlib import Path
 
+from bpfsim.plugin import parse_method
+
 
 def add_parser(sub) -> None:
     p = sub.add_parser("track", help="track a sequence file and write a run file")
     p.add_argument("sequence", type=Path, help="sequence MCAP from 'bpfsim generate'")
-    p.add_argument("--method", choices=["apf", "hmm", "hybrid"], default="apf",
+    p.add_argument("--method", type=parse_method, default="apf", metavar="{apf,hmm,hybrid,package.module:Factory}",
                    help="standard APF in 31-D, HMM-guided dispersion (needs --models), or hybrid: "
-                        "HMM-guided layers, then full-space refinement layers (needs --models)")
+                        "HMM-guided layers, then full-space refinement layers (needs --models); or a tracker "
+                        "plug-in class named package.module:Factory (interface in bpfsim/plugin.py)")
     p.add_argument("--refine-layers", type=int, default=2,
                    help="hybrid: final layers per frame that refine in the full 31-D space (default 2)")
     p.add_argument("--models", type=Path, default=None, help="trained activity models ('bpfsim train')")
@@ -42,8 +45,9 @@ def run_tracking(sequence_path: Path, output: Path, method: str = "apf", models:
     the individual settings.
     """
     import numpy as np
-    from tqdm import tqdm
 
+    from bpfsim.plugin import MODEL_NAME, is_plugin, load_factory
+    from bpfsim.progress import progress
     from bpfsim.runlog import RunWriter
     from bpfsim.seqio import read_sequence
     from bpfsim.tracking import RunConfig, track_sequence
@@ -59,10 +63,12 @@ def run_tracking(sequence_path: Path, output: Path, method: str = "apf", models:
     method, particles, layers, models = config.method, config.particles, config.layers, config.models
     seq = sequence if sequence is not None else read_sequence(sequence_path)
     n = seq.gt_config.shape[0] if frames is None else min(frames, seq.gt_config.shape[0])
-    names = ("apf",) if method == "apf" else tuple(_model_names(models))
+    names = ("apf",) if method == "apf" else (MODEL_NAME,) if is_plugin(method) else tuple(_model_names(models))
+    if is_plugin(method):
+        load_factory(method)    # a plug-in that cannot be imported fails before any file is written
     writer = RunWriter(output, config, seq, names, sequence_path=str(sequence_path))
-    bar = tqdm(total=n, desc=f"track {method} {particles}x{layers}", unit="frame",
-               disable=quiet, file=sys.stderr)
+    bar = progress(total=n, desc=f"track {method} {particles}x{layers}", unit="frame",
+                   disable=quiet, file=sys.stderr)
     try:
         def on_frame(t, rec):
             writer.frame(t, rec)

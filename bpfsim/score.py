@@ -1,0 +1,367 @@
+"""Scoring any tracker: per-frame predictions from a file -> a run file.
+
+``bpfsim score SEQ.mcap PRED -o RUN.mcap`` takes the output of a tracker
+written in any language and makes a run file of it, so ``inspect``,
+``compare``, the figures and the regression check work on it as on our own
+runs.  The error is the same HumanEva measure: the mean distance (mm) over the
+15 joint centres against the sequence's ground truth.
+
+Prediction files
+----------------
+One row (or entry) per sequence frame, frames ``0 .. F-1``, all present.
+Joints are the 15 joint centres of :data:`tracker.body.JOINTS`, in this order::
+
+    pelvis, thorax, head,
+    lshoulder, lelbow, lwrist, rshoulder, relbow, rwrist,
+    lhip, lknee, lankle, rhip, rknee, rankle
+
+in the sequence's **world frame, metres** (right-handed, z up, the ground is
+z = 0; see :mod:`bpfsim.export` for the conventions and
+``bpfsim export SEQ.mcap --format ...`` for the cameras in the usual formats).
+Optionally the 31-D configuration of :mod:`tracker.body` as well, which
+gives the run file its cone bodies and makes ``bpfsim export RUN --bvh`` possible.
+
+CSV (``.csv``)
+    A header row, then one row per frame.  Columns ``pelvis_x, pelvis_y,
+    pelvis_z, thorax_x, ...`` (``<joint>_<axis>``, 45 in all, any order);
+    optionally ``frame`` (the frame index; rows are then matched by it) and
+    the 31 configuration columns ``config_<name>`` for the names of
+    :data:`tracker.body.DOF_NAMES` (``config_tx, config_ty, config_tz,
+    config_yaw, ...``; m and rad).  ``bpfsim export`` writes the
+    ground truth in exactly this layout (``joints.csv``).
+JSON (``.json``)
+    Either ``{"joints": [[[x, y, z] * 15] * F], "config": [[31 numbers] * F]}``
+    (``config`` optional), or a list of ``{"frame": f, "joints": [[x, y, z] *
+    15], "config": [...]}`` entries (``frame`` and ``config`` optional).
+NPZ (``.npz``, NumPy)
+    An array ``joints`` of shape ``(F, 15, 3)``; optionally ``config``
+    ``(F, 31)`` and ``frame`` ``(F,)``.
+
+Bad input -- a missing frame, a frame twice, a wrong number of joints or
+columns, a value that is not a finite number -- raises :class:`ValueError`
+naming the file and the line (CSV), entry (JSON) or frame (NPZ), before
+anything is written.  The run file is written under a temporary name and
+renamed when complete.
+
+The run file
+------------
+A normal run file (:mod:`bpfsim.runlog`) with ``run.config`` =
+``{"method": "score", "predictions": NAME, "seed": null, ...}``.  Filter
+statistics (effective sample size, beta, log-likelihood, time) are unknown
+and stored as ``null``; frame 0 counts as the start and is left out of the
+summary, as for every run.
+"""
+
+from __future__ import annotations
+
+import csv
+import json
+import os
+from dataclasses import dataclass
+from pathlib import Path
+
+import numpy as np
+
+from tracker import body as B
+
+__all__ = ["Predictions", "read_predictions", "score_predictions", "joint_columns", "config_columns",
+           "write_joints_csv", "write_joints_json", "FORMATS"]
+
+#: file suffixes read by :func:`read_predictions`
+FORMATS = (".csv", ".json", ".npz")
+AXES = ("x", "y", "z")
+N_JOINTS = len(B.JOINTS)
+
+
+def joint_columns() -> list[str]:
+    """The 45 CSV column names ``<joint>_<axis>`` in :data:`tracker.body.JOINTS` order."""
+    return [f"{j}_{a}" for j in B.JOINTS for a in AXES]
+
+
+def config_columns() -> list[str]:
+    """The 31 CSV column names ``config_<dof>`` in :data:`tracker.body.DOF_NAMES` order."""
+    return [f"config_{d}" for d in B.DOF_NAMES]
+
+
+@dataclass(frozen=True)
+class Predictions:
+    """A tracker's output read back.
+
+    Attributes
+    ----------
+    joints : (F, 15, 3) ndarray, m, world frame
+    config : (F, 31) ndarray or None
+        31-D configurations, when the file gives them.
+    path : Path
+    """
+
+    joints: np.ndarray
+    config: np.ndarray | None
+    path: Path
+
+
+def _err(path, where: str, what: str) -> ValueError:
+    return ValueError(f"{path}: {where}: {what}" if where else f"{path}: {what}")
+
+
+def _check_frames(path, frames: list[int], n_frames: int, where) -> np.ndarray:
+    """Order of entries given their frame indices; errors for missing, doubled or out-of-range frames."""
+    seen: dict[int, int] = {}
+    for k, f in enumerate(frames):
+        if not 0 <= f < n_frames:
+            raise _err(path, where(k), f"frame {f} is outside the sequence's frames 0..{n_frames - 1}")
+        if f in seen:
+            raise _err(path, where(k), f"frame {f} given twice (also at {where(seen[f])})")
+        seen[f] = k
+    missing = [f for f in range(n_frames) if f not in seen]
+    if missing:
+        shown = ", ".join(map(str, missing[:10])) + (", ..." if len(missing) > 10 else "")
+        raise _err(path, "", f"{len(missing)} of the sequence's {n_frames} frames missing: {shown}")
+    return np.array([seen[f] for f in range(n_frames)])
+
+
+def _finite(path, where: str, a: np.ndarray, what: str) -> None:
+    if not np.all(np.isfinite(a)):
+        raise _err(path, where, f"{what} holds NaN or infinity")
+
+
+def _read_csv(path: Path, n_frames: int) -> tuple[np.ndarray, np.ndarray | None]:
+    with open(path, newline="", encoding="utf-8") as f:
+        rows = list(csv.reader(f))
+    if not rows:
+        raise _err(path, "", "empty file (expected a header row and one row per frame)")
+    header = [h.strip() for h in rows[0]]
+    jcols, dcols = joint_columns(), config_columns()
+    known = set(jcols) | set(dcols) | {"frame"}
+    unknown = [h for h in header if h not in known]
+    if unknown:
+        raise _err(path, "line 1", f"unknown column(s) {unknown}; expected frame, {jcols[0]}, {jcols[1]}, ... "
+                                   f"(<joint>_<axis> for {', '.join(B.JOINTS)}) and optionally {', '.join(dcols[:3])}, ...")
+    dup = sorted({h for h in header if header.count(h) > 1})
+    if dup:
+        raise _err(path, "line 1", f"column(s) {dup} given twice")
+    missing = [c for c in jcols if c not in header]
+    if missing:
+        raise _err(path, "line 1", f"{len(missing)} joint column(s) missing ({', '.join(missing[:6])}"
+                                   f"{', ...' if len(missing) > 6 else ''}): need all {len(jcols)} "
+                                   f"<joint>_<axis> columns for the joints {', '.join(B.JOINTS)}")
+    has_cfg = [c for c in dcols if c in header]
+    if has_cfg and len(has_cfg) != len(dcols):
+        raise _err(path, "line 1", f"configuration columns incomplete: {len(has_cfg)} of {len(dcols)} "
+                                   f"({', '.join(c for c in dcols if c not in header)} missing)")
+    col = {h: i for i, h in enumerate(header)}
+    body = [(n, r) for n, r in enumerate(rows[1:], 2) if any(v.strip() for v in r)]
+    values = np.empty((len(body), len(header)))
+    for k, (n, r) in enumerate(body):
+        if len(r) != len(header):
+            raise _err(path, f"line {n}", f"{len(r)} values for {len(header)} columns")
+        for i, v in enumerate(r):
+            try:
+                values[k, i] = float(v)
+            except ValueError:
+                raise _err(path, f"line {n}", f"column {header[i]!r}: {v!r} is not a number") from None
+            if not np.isfinite(values[k, i]):
+                raise _err(path, f"line {n}", f"column {header[i]!r}: {v.strip()} is not a finite number")
+    lines = [n for n, _ in body]
+    if "frame" in col:
+        fr = values[:, col["frame"]]
+        bad = np.flatnonzero(fr != np.round(fr))
+        if bad.size:
+            raise _err(path, f"line {lines[bad[0]]}", f"frame {fr[bad[0]]} is not an integer")
+        order = _check_frames(path, fr.astype(int).tolist(), n_frames, lambda k: f"line {lines[k]}")
+    else:
+        if len(body) != n_frames:
+            raise _err(path, "", f"{len(body)} rows for the sequence's {n_frames} frames (one row per frame, "
+                                 "or add a 'frame' column)")
+        order = np.arange(n_frames)
+    joints = values[order][:, [col[c] for c in jcols]].reshape(n_frames, N_JOINTS, 3)
+    config = values[order][:, [col[c] for c in dcols]] if has_cfg else None
+    return joints, config
+
+
+def _array(path, where: str, v, shape: tuple, what: str) -> np.ndarray:
+    try:
+        a = np.array(v, dtype=float)
+    except (TypeError, ValueError):
+        raise _err(path, where, f"{what} must be numbers in an array of shape {shape}") from None
+    if a.shape != shape:
+        if what == "joints" and a.ndim == 2 and a.shape[1] == 3:
+            raise _err(path, where, f"{a.shape[0]} joints, expected {N_JOINTS} ({', '.join(B.JOINTS)})")
+        raise _err(path, where, f"{what} has shape {a.shape}, expected {shape}")
+    _finite(path, where, a, what)
+    return a
+
+
+def _read_json(path: Path, n_frames: int) -> tuple[np.ndarray, np.ndarray | None]:
+    try:
+        data = json.loads(path.read_text(encoding="utf-8"))
+    except json.JSONDecodeError as exc:
+        raise _err(path, f"line {exc.lineno}", f"not valid JSON ({exc.msg})") from None
+    if isinstance(data, dict):
+        if "joints" not in data:
+            raise _err(path, "", "expected an object with 'joints' (F x 15 x 3) or a list of per-frame entries")
+        js, cs = data["joints"], data.get("config")
+        if not isinstance(js, list):
+            raise _err(path, "joints", "must be a list with one entry per frame")
+        if len(js) != n_frames:
+            raise _err(path, "joints", f"{len(js)} entries for the sequence's {n_frames} frames")
+        if cs is not None and (not isinstance(cs, list) or len(cs) != n_frames):
+            raise _err(path, "config", f"must be a list of {n_frames} configurations (31 numbers each)")
+        joints = np.stack([_array(path, f"joints[{k}] (frame {k})", v, (N_JOINTS, 3), "joints")
+                           for k, v in enumerate(js)])
+        config = None if cs is None else np.stack(
+            [_array(path, f"config[{k}] (frame {k})", v, (B.N_DOF,), "config") for k, v in enumerate(cs)])
+        return joints, config
+    if not isinstance(data, list):
+        raise _err(path, "", "expected an object with 'joints' or a list of per-frame entries")
+    frames, joints, configs = [], [], []
+    for k, e in enumerate(data):
+        where = f"entry {k}"
+        if not isinstance(e, dict) or "joints" not in e:
+            raise _err(path, where, "expected an object {\"frame\": f, \"joints\": [[x, y, z] * 15]}")
+        f = e.get("frame", k)
+        if not isinstance(f, int) or isinstance(f, bool):
+            raise _err(path, where, f"frame {f!r} is not an integer")
+        frames.append(f)
+        joints.append(_array(path, f"{where} (frame {f})", e["joints"], (N_JOINTS, 3), "joints"))
+        if ("config" in e) != ("config" in data[0]):
+            raise _err(path, where, "either every entry has 'config' or none does")
+        if "config" in e:
+            configs.append(_array(path, f"{where} (frame {f})", e["config"], (B.N_DOF,), "config"))
+    order = _check_frames(path, frames, n_frames, lambda k: f"entry {k}")
+    return np.stack(joints)[order], (np.stack(configs)[order] if configs else None)
+
+
+def _read_npz(path: Path, n_frames: int) -> tuple[np.ndarray, np.ndarray | None]:
+    try:
+        z = np.load(path, allow_pickle=False)
+    except (OSError, ValueError) as exc:
+        raise _err(path, "", f"not a readable NumPy .npz file ({exc})") from None
+    with z:
+        if "joints" not in z.files:
+            raise _err(path, "", f"no array 'joints' (has {z.files}); expected shape (F, {N_JOINTS}, 3)")
+        joints = np.asarray(z["joints"], float)
+        config = np.asarray(z["config"], float) if "config" in z.files else None
+        frame = np.asarray(z["frame"]) if "frame" in z.files else None
+    if joints.ndim != 3 or joints.shape[2] != 3:
+        raise _err(path, "joints", f"shape {joints.shape}, expected (F, {N_JOINTS}, 3)")
+    if joints.shape[1] != N_JOINTS:
+        raise _err(path, "joints", f"{joints.shape[1]} joints per frame, expected {N_JOINTS} ({', '.join(B.JOINTS)})")
+    if config is not None and config.shape != (joints.shape[0], B.N_DOF):
+        raise _err(path, "config", f"shape {config.shape}, expected ({joints.shape[0]}, {B.N_DOF})")
+    for name, a in (("joints", joints), ("config", config)):
+        if a is not None:
+            bad = np.flatnonzero(~np.isfinite(a.reshape(len(a), -1)).all(axis=1))
+            if bad.size:
+                where = f"frame {int(frame[bad[0]]) if frame is not None else int(bad[0])} (index {bad[0]})"
+                raise _err(path, f"{name}[{bad[0]}]", f"{where} holds NaN or infinity")
+    if frame is not None:
+        if frame.shape != (len(joints),) or not np.issubdtype(frame.dtype, np.integer):
+            raise _err(path, "frame", f"must be integers of shape ({len(joints)},), got {frame.dtype} {frame.shape}")
+        order = _check_frames(path, frame.tolist(), n_frames, lambda k: f"frame[{k}]")
+    else:
+        if len(joints) != n_frames:
+            raise _err(path, "joints", f"{len(joints)} frames for the sequence's {n_frames}")
+        order = np.arange(n_frames)
+    return joints[order], (None if config is None else config[order])
+
+
+def read_predictions(path, n_frames: int) -> Predictions:
+    """Read a prediction file (CSV, JSON or NPZ, by suffix) for a sequence of ``n_frames`` frames.
+
+    Returns
+    -------
+    Predictions
+        Frames in order ``0 .. n_frames - 1``.
+
+    Raises
+    ------
+    FileNotFoundError
+    ValueError
+        Naming the file and the line, entry or frame: see the module docs.
+    """
+    path = Path(path)
+    if not path.is_file():
+        raise FileNotFoundError(f"{path}: no such prediction file")
+    readers = {".csv": _read_csv, ".json": _read_json, ".npz": _read_npz}
+    suffix = path.suffix.lower()
+    if suffix not in readers:
+        raise ValueError(f"{path}: unknown prediction format {path.suffix!r}; use one of {list(FORMATS)}")
+    joints, config = readers[suffix](path, int(n_frames))
+    return Predictions(joints=joints, config=config, path=path)
+
+
+def score_predictions(sequence, predictions: Predictions, output, sequence_path=None) -> dict:
+    """Write a run file scoring ``predictions`` against ``sequence``; returns the summary.
+
+    Parameters
+    ----------
+    sequence : bpfsim.seqio.Sequence
+    predictions : Predictions
+        ``joints`` (F, 15, 3) m for all F frames of the sequence.
+    output : path-like
+        Run file; written as ``.NAME.partial`` and renamed when complete.
+    sequence_path : path-like, optional
+        Recorded in the run file (default ``sequence.path``).
+    """
+    from bpfsim.runlog import RunWriter
+    from bpfsim.tracking import summarise_frames
+
+    F = sequence.n_frames
+    if predictions.joints.shape != (F, N_JOINTS, 3):
+        raise ValueError(f"{predictions.path}: joints have shape {predictions.joints.shape}, "
+                         f"the sequence needs ({F}, {N_JOINTS}, 3)")
+    output = Path(output)
+    output.parent.mkdir(parents=True, exist_ok=True)
+    tmp = output.with_name(f".{output.name}.partial")
+    config = {"method": "score", "predictions": predictions.path.name, "seed": None, "smooth_s": 0.2,
+              "has_config": predictions.config is not None}
+    names = ("score",)
+    error = np.linalg.norm(predictions.joints - sequence.gt_joints, axis=-1).mean(axis=1) * 1000.0
+    writer = RunWriter(tmp, config, sequence, names, sequence_path=str(sequence_path or sequence.path),
+                       extra={"predictions": str(predictions.path)})
+    try:
+        nan = np.full(1, np.nan)
+        for t in range(F):
+            writer.frame(t, {"estimate": None if predictions.config is None else predictions.config[t],
+                             "joints": predictions.joints[t], "error_mm": float(error[t]),
+                             "ess": nan, "beta": nan, "max_loglik": nan, "seconds": 0.0,
+                             "share": [1.0], "share_smooth": [1.0], "activity": names[0]})
+        summary = summarise_frames(error, np.zeros(F), [names[0]] * F, list(sequence.labels), 0, names)
+        writer.close(summary)
+    except BaseException:
+        writer.abort()
+        tmp.unlink(missing_ok=True)
+        raise
+    os.replace(tmp, output)
+    return summary
+
+
+def write_joints_csv(path, joints: np.ndarray, config: np.ndarray | None = None) -> Path:
+    """Write joints ``(F, 15, 3)`` m (and configurations ``(F, 31)``) in the CSV layout above, atomically."""
+    from bpfsim.fileio import atomic_open
+
+    joints = np.asarray(joints, float)
+    with atomic_open(path, "w", newline="", encoding="utf-8") as f:
+        w = csv.writer(f)
+        w.writerow(["frame", *joint_columns(), *(config_columns() if config is not None else ())])
+        for t in range(len(joints)):
+            row = [t, *map(repr, joints[t].ravel().tolist())]
+            if config is not None:
+                row += list(map(repr, np.asarray(config[t], float).tolist()))
+            w.writerow(row)
+    return Path(path)
+
+
+def write_joints_json(path, joints: np.ndarray, config: np.ndarray | None = None, fps: float | None = None) -> Path:
+    """Write joints ``(F, 15, 3)`` m as ``{"joints": ..., "config": ..., "joint_names": ..., "fps": ...}``, atomically."""
+    from bpfsim.fileio import write_text_atomic
+
+    out = {"joint_names": list(B.JOINTS), "units": "m", "frame": "world (z up)",
+           "joints": np.asarray(joints, float).tolist()}
+    if fps is not None:
+        out["fps"] = float(fps)
+    if config is not None:
+        out["config_names"] = list(B.DOF_NAMES)
+        out["config"] = np.asarray(config, float).tolist()
+    return write_text_atomic(path, json.dumps(out))
