@@ -23,6 +23,7 @@ COMMANDS = {
     "inspect": "inspect",
     "compare": "compare",
     "score": "score",
+    "export": "export",
     "experiment": "experiment",
     "demo": "demo",
 }

@@ -19,6 +19,22 @@ Xrotation Yrotation`` and every other joint with ``Zrotation Xrotation Yrotation
 childless identity-rotation joints named ``<parent>_end`` become ``End Site`` so that
 read -> write -> read keeps names and joint order (for depth-first clips, such as
 those from :func:`~bpfsim.mocap.amc.read_amc`).
+
+The cone body as BVH
+--------------------
+:func:`body_clip` turns 31-D configurations of :mod:`tracker.body` into a
+:class:`Clip` (and :func:`write_body_bvh` into a file), so a tracking result
+or a sequence's ground truth plays in Blender or any BVH viewer.  The
+skeleton is the body model's kinematic tree: joints named after the 15
+joint centres of :data:`tracker.body.JOINTS` (their BVH positions are those
+joint centres), plus zero-length helper joints where the model turns a frame
+without moving (``neck``: the head's rotation; ``lclavicle``/``rclavicle``:
+the clavicles; ``hips``: the pelvis twist and list), and an ``End Site`` a
+little beyond the head, wrists and ankles.  Coordinates follow the BVH
+custom of CMU's files: **y up, centimetres** (the world's ``(x, y, z)``, z up,
+m, is ``(x, z, -y) * 100`` in the file; the inverse of
+:data:`bpfsim.bodyfit.Y_UP_TO_WORLD`); at all-zero angles the subject stands
+facing +x.
 """
 
 from __future__ import annotations
@@ -34,7 +50,20 @@ from scipy.spatial.transform import Rotation
 from .amc import _subject
 from .clip import Clip, MocapError
 
-__all__ = ["read_bvh", "write_bvh"]
+__all__ = ["read_bvh", "write_bvh", "body_clip", "write_body_bvh", "BODY_BVH_JOINTS"]
+
+#: BVH skeleton of the cone body: (name, parent name); the 15 joint centres plus helpers and end sites
+BODY_BVH_JOINTS = (
+    ("pelvis", None), ("thorax", "pelvis"), ("neck", "thorax"), ("head", "neck"), ("head_end", "head"),
+    ("lclavicle", "thorax"), ("lshoulder", "lclavicle"), ("lelbow", "lshoulder"), ("lwrist", "lelbow"),
+    ("lwrist_end", "lwrist"),
+    ("rclavicle", "thorax"), ("rshoulder", "rclavicle"), ("relbow", "rshoulder"), ("rwrist", "relbow"),
+    ("rwrist_end", "rwrist"),
+    ("hips", "pelvis"), ("lhip", "hips"), ("lknee", "lhip"), ("lankle", "lknee"), ("lankle_end", "lankle"),
+    ("rhip", "hips"), ("rknee", "rhip"), ("rankle", "rknee"), ("rankle_end", "rankle"),
+)
+#: length of the end sites beyond the head, wrists and ankles, m (along the last segment)
+END_SITE_M = 0.05
 
 _CHANNELS = {f"{a}{k}".lower(): (a.upper(), k) for a in "XYZ" for k in ("position", "rotation")}
 
@@ -267,3 +296,84 @@ def write_bvh(clip: Clip, path, length_scale: float = 0.01) -> None:
     with atomic_open(path, "w", newline="\n") as fh:
         fh.write("\n".join(out) + "\n")
         np.savetxt(fh, data, fmt="%.6f", delimiter=" ")
+
+
+def body_clip(model, x: np.ndarray, fps: float, name: str = "") -> Clip:
+    """The cone body moving through configurations ``x`` as a BVH-ready :class:`Clip`.
+
+    Parameters
+    ----------
+    model : tracker.body.BodyModel
+    x : (F, 31) ndarray
+        Configurations (m, rad), world frame (z up).
+    fps : float
+        Frame rate, Hz.
+    name : str
+        Stored as the clip's ``subject``.
+
+    Returns
+    -------
+    Clip
+        Joints :data:`BODY_BVH_JOINTS`, y up, metres (see the module docs);
+        ``global_positions()[:, clip.index(j)]`` is joint centre ``j`` of
+        :func:`tracker.body.joint_centres`, turned to y up.
+    """
+    from bpfsim.bodyfit import Y_UP_TO_WORLD
+    from tracker import body as B
+    from tracker.rotations import euler_to_matrix, rot_axis
+
+    x = np.asarray(x, dtype=float)
+    if x.ndim != 2 or x.shape[1] != B.N_DOF or len(x) == 0:
+        raise ValueError(f"body_clip: configurations must have shape (F >= 1, {B.N_DOF}), got {x.shape}")
+    if not np.all(np.isfinite(x)):
+        raise ValueError(f"body_clip: configuration of frame {int(np.flatnonzero(~np.isfinite(x).all(1))[0])} "
+                         "holds NaN or infinity")
+    rest, hinge = model.rest, model.hinge
+    F_T = euler_to_matrix(x[:, 3:6], "ZYX")
+    G = {"pelvis": F_T, "thorax": F_T, "neck": F_T @ euler_to_matrix(x[:, 6:9], "YXZ")}
+    G["head"] = G["neck"]
+    off = {"pelvis": np.zeros(3), "thorax": rest[0], "neck": np.zeros(3), "head": rest[1]}
+    tips = {"head": rest[1]}
+    for side, (s, o) in enumerate((("l", 9), ("r", 15))):
+        G[f"{s}clavicle"] = F_T @ euler_to_matrix(x[:, o:o + 2], "ZX")
+        G[f"{s}shoulder"] = G[f"{s}clavicle"] @ euler_to_matrix(x[:, o + 2:o + 5], "YXZ")
+        G[f"{s}elbow"] = G[f"{s}shoulder"] @ rot_axis(hinge[side], x[:, o + 5])
+        G[f"{s}wrist"] = G[f"{s}elbow"]
+        off.update({f"{s}clavicle": np.zeros(3), f"{s}shoulder": model.clavicle[side],
+                    f"{s}elbow": rest[2 + 2 * side], f"{s}wrist": rest[3 + 2 * side]})
+        tips[f"{s}wrist"] = rest[3 + 2 * side]
+    G["hips"] = F_T @ euler_to_matrix(x[:, 21:23], "ZX")
+    off["hips"] = np.zeros(3)
+    for side, (s, o) in enumerate((("l", 23), ("r", 27))):
+        G[f"{s}hip"] = G["hips"] @ euler_to_matrix(x[:, o:o + 3], "YXZ")
+        G[f"{s}knee"] = G[f"{s}hip"] @ rot_axis(hinge[2 + side], x[:, o + 3])
+        G[f"{s}ankle"] = G[f"{s}knee"]
+        off.update({f"{s}hip": model.hip[side], f"{s}knee": rest[6 + 2 * side], f"{s}ankle": rest[7 + 2 * side]})
+        tips[f"{s}ankle"] = rest[7 + 2 * side]
+    for j, v in tips.items():
+        G[f"{j}_end"] = G[j]
+        off[f"{j}_end"] = END_SITE_M * v / np.linalg.norm(v)
+
+    W = Y_UP_TO_WORLD                       # y-up file -> z-up world
+    names = [n for n, _ in BODY_BVH_JOINTS]
+    index = {n: i for i, n in enumerate(names)}
+    parents = [-1 if p is None else index[p] for _, p in BODY_BVH_JOINTS]
+    F = len(x)
+    quats = np.empty((F, len(names), 4))
+    with warnings.catch_warnings():
+        warnings.filterwarnings("ignore", message=".*[Gg]imbal.*")
+        for j, (n, p) in enumerate(BODY_BVH_JOINTS):
+            L = G[n] if p is None else np.swapaxes(G[p], -1, -2) @ G[n]
+            quats[:, j] = Rotation.from_matrix(W.T @ L @ W).as_quat()
+    offsets = np.array([W.T @ off[n] for n in names])
+    return Clip(names=tuple(names), parents=tuple(parents), offsets=offsets, rotations=quats,
+                root_translation=x[:, 0:3] @ W, fps=float(fps), source="", subject=name)
+
+
+def write_body_bvh(model, x: np.ndarray, fps: float, path, name: str = "") -> Path:
+    """Write configurations ``x`` (F, 31) of the cone ``model`` as a BVH file (cm, y up), atomically.
+
+    See :func:`body_clip` for the skeleton.
+    """
+    write_bvh(body_clip(model, x, fps, name), path)
+    return Path(path)

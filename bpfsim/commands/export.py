@@ -1,0 +1,54 @@
+"""``bpfsim export FILE.mcap -o DIR [--format opencv,easymocap,pose2sim,images] [--bvh]``.
+
+Steps: load (a sequence or a run file, told apart by its metadata) -> write
+(every file atomically; see :mod:`bpfsim.export` for the files, formats and
+conventions: world frame z up in metres, OpenCV camera frames).
+
+* A sequence gives its ground truth: ``joints.csv`` and ``joints.json`` (the
+  layout ``bpfsim score`` reads), ``motion.bvh`` (the cone body's motion),
+  and the calibrations and images in the formats asked for.
+* A run gives the tracked result: ``joints.csv``/``joints.json`` and, with
+  ``--bvh``, ``motion.bvh`` of the tracked motion (plays in Blender or any
+  BVH viewer), plus the calibrations asked for.
+"""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+DEFAULT_FORMATS = "opencv,easymocap,pose2sim"
+
+
+def add_parser(sub) -> None:
+    p = sub.add_parser("export", help="export a sequence (calibrations, images, ground truth, BVH) or a run (BVH)",
+                       description="Export a sequence or run file for other tools: OpenCV, EasyMocap and "
+                                   "Pose2Sim calibrations, image folders, joints as CSV/JSON, motion as BVH.")
+    p.add_argument("file", type=Path, help="sequence MCAP ('bpfsim generate') or run MCAP ('bpfsim track', 'bpfsim score')")
+    p.add_argument("-o", "--output", type=Path, required=True, help="folder to write into (created if needed)")
+    p.add_argument("--format", default=None,
+                   help="comma-separated, from opencv, easymocap, pose2sim, images (default for a sequence: "
+                        f"{DEFAULT_FORMATS}; for a run: none)")
+    p.add_argument("--bvh", action="store_true", help="run files: write the tracked motion as motion.bvh")
+    p.set_defaults(func=run)
+
+
+def run(args) -> int:
+    from bpfsim.commands.inspect import _is_sequence
+    from bpfsim.export import export_run, export_sequence, parse_formats
+
+    if not args.file.is_file():
+        raise FileNotFoundError(f"{args.file}: no such file")
+    if _is_sequence(args.file):                                             # load -> write
+        written = export_sequence(args.file, args.output, parse_formats(args.format or DEFAULT_FORMATS))
+    else:
+        written = export_run(args.file, args.output, parse_formats(args.format), bvh=args.bvh)
+    for path in written:
+        print(f"wrote {path}")
+    return 0
+
+
+def main(argv: list[str] | None = None) -> int:
+    """``bpfsim export`` on its own: ``main(["SEQ.mcap", "-o", "DIR"])``."""
+    from bpfsim.cli import main as cli_main
+
+    return cli_main(["export", *(argv or [])])
