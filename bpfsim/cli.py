@@ -24,6 +24,7 @@ COMMANDS = {
     "compare": "compare",
     "score": "score",
     "export": "export",
+    "view": "view",
     "experiment": "experiment",
     "demo": "demo",
 }

@@ -1,4 +1,5 @@
-"""``bpfsim mocap show CLIP``: what a MoCap clip holds and how well the cone body fits it."""
+"""``bpfsim mocap show CLIP``: what a MoCap clip holds and how well the cone body fits it;
+``bpfsim mocap export CLIP -o CLIP.bvh``: the clip as BVH (load -> write)."""
 
 from __future__ import annotations
 
@@ -15,6 +16,14 @@ def add_parser(sub) -> None:
     show.add_argument("--fps", type=float, default=None, help="resample to this rate first (Hz)")
     show.add_argument("--json", action="store_true", help="print one JSON object")
     show.set_defaults(func=run_show)
+    export = msub.add_parser("export", help="write a clip (ASF/AMC or BVH) as a BVH file")
+    export.add_argument("clip", type=Path, help="an .amc (its subject's .asf is found beside it) or .bvh file")
+    export.add_argument("-o", "--output", type=Path, required=True, help="BVH file to write")
+    export.add_argument("--asf", type=Path, default=None, help="skeleton to read an AMC with")
+    export.add_argument("--fps", type=float, default=None, help="resample to this rate first (Hz)")
+    export.add_argument("--skip-glitches", action="store_true",
+                        help="drop the reset-pose frames at the start (as 'mocap show' and the scenes do)")
+    export.set_defaults(func=run_export)
 
 
 def clip_summary(clip_path: Path, asf: Path | None = None, fps: float | None = None) -> dict:
@@ -52,4 +61,20 @@ def run_show(args) -> int:
     print(f"duration    {s['duration_s']:.2f} s")
     print(f"floor       {s['floor_mean_mm']:.1f} mm mean, {s['floor_max_mm']:.1f} mm max "
           "(15 MoCap joint centres vs FK of the fitted 31-D configuration)")
+    return 0
+
+
+def run_export(args) -> int:
+    """Load the clip (its own skeleton, y up, as in the file) -> write it as BVH (cm), atomically."""
+    from bpfsim.mocap import first_clean_frame, load_clip, write_bvh
+
+    clip = load_clip(args.clip, asf=args.asf)                                # load
+    if args.skip_glitches:
+        clip = clip.slice(first_clean_frame(clip), clip.n_frames)
+    if args.fps is not None:
+        if not args.fps > 0:
+            raise ValueError(f"--fps must be > 0, got {args.fps}")
+        clip = clip.resample(args.fps)
+    write_bvh(clip, args.output)                                             # write
+    print(f"wrote {args.output}: {clip.n_frames} frames at {clip.fps:g} Hz, {clip.n_joints} joints")
     return 0
