@@ -7,9 +7,10 @@ Run it from the repository root with::
 It shows the whole plug-in interface of :mod:`bpfsim.plugin`: ``start`` once
 with frame 0 (cameras, body, the true first configuration, a seeded
 ``rng``), then ``step`` per frame, returning the 31-D configuration.  Each
-step keeps the best of ``particles`` random configurations per round, for
-``layers`` rounds with the noise halved each round, scored by the paper's
-weighting function (:func:`tracker.weighting.log_weights`).  It is a greedy
+step starts from a constant-velocity prediction (the last estimate plus the
+last change) and keeps the best of ``particles`` random configurations per
+round, for ``layers`` rounds with the noise halved each round, scored by the
+paper's weighting function (:func:`tracker.weighting.log_weights`).  It is a greedy
 hill-climber, not a particle filter: no weights carry over between frames,
 so it drifts where the evidence is ambiguous; it is here to show the
 interface, and as a floor any real tracker should beat.
@@ -39,12 +40,14 @@ class LocalSearch:
         self.particles, self.rounds = start.particles, start.layers
         self.terms = start.terms
         self.x = np.asarray(start.config, float).copy()
+        self.velocity = np.zeros(B.N_DOF)         # change per frame (m, rad)
         self.sigma = np.where(np.arange(B.N_DOF) < 3, SIGMA_POSITION_M, SIGMA_ANGLE_RAD)
 
     def step(self, frame) -> np.ndarray:
         """The estimate of frame ``frame.index``: a ``(31,)`` configuration (m, rad)."""
-        best = self.x
-        best_w = log_weights(self.body, best[None], frame.evidence, terms=self.terms)[0]
+        guesses = np.stack([self.x, self.x + self.velocity])
+        w0 = log_weights(self.body, guesses, frame.evidence, terms=self.terms)
+        best, best_w = guesses[int(np.argmax(w0))], float(np.max(w0))
         sigma = self.sigma
         for _ in range(self.rounds):
             cand = best + self.rng.normal(size=(self.particles, B.N_DOF)) * sigma
@@ -54,5 +57,6 @@ class LocalSearch:
             if w[k] > best_w:
                 best, best_w = cand[k], w[k]
             sigma = sigma / 2
+        self.velocity = best - self.x
         self.x = best
         return best
