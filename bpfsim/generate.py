@@ -4,10 +4,16 @@ The pipeline, in named stages (each one a replaceable piece):
 
 1. **load** -- :func:`bpfsim.scene.build_motion` (spliced MoCap clip, body model,
    configurations, ground truth, labels) and :func:`bpfsim.scene.build_cameras`;
-   cameras dropped by the scene's degradations are removed once, here.
+   cameras dropped by the scene's degradations are removed once, here.  With
+   ``[body] model = "mesh"`` the MakeHuman mesh is retargeted to the subject and its
+   skinning matrices computed for every frame (:mod:`bpfsim.mesh`); with a
+   ``[rig.calibration_error]`` the calibrations the tracker is given are drawn
+   (:func:`bpfsim.rig.calibration_error`).
 2. **render** -- one :class:`bpfsim.render.Renderer`, created once (or passed in),
    reused for every frame and closed at the end; it runs in the calling thread
-   (a GL context belongs to its thread).
+   (a GL context belongs to its thread).  It draws the tracker's cones
+   (``Renderer.render``; radii times ``girth_scale`` if the scene asks) or the skinned
+   mesh (``Renderer.render_surface``), always through the *true* cameras.
 3. **degrade** -- :func:`bpfsim.degrade.apply_degradations` with the frame's own
    generator (below).
 4. **evidence** -- :func:`bpfsim.evidence.silhouette_and_edges` with the scene's
@@ -25,11 +31,14 @@ Randomness: one ``numpy.random.Generator`` from the scene seed. It first draws t
 random camera drops (if any), then ``spawn`` s one child generator per frame of the
 whole motion; frame ``f`` always uses child ``f``, so the output does not depend on
 thread timing, and a run limited to the first ``N`` frames reproduces the first
-``N`` frames of the full run exactly.
+``N`` frames of the full run exactly.  The calibration error comes from a generator
+of its own (:data:`CALIBRATION_SEED_KEY` spawned off the scene seed), so adding one
+changes no frame's degradations.
 """
 
 from __future__ import annotations
 
+import dataclasses
 import threading
 import time
 from collections import deque
@@ -37,8 +46,13 @@ from concurrent.futures import ThreadPoolExecutor
 from dataclasses import dataclass, field
 from pathlib import Path
 
+import numpy as np
 
-__all__ = ["STAGES", "GenerateStats", "generate", "prepare"]
+
+__all__ = ["STAGES", "GenerateStats", "generate", "prepare", "Prepared", "MeshMotion", "CALIBRATION_SEED_KEY"]
+
+#: spawn key of the calibration error's generator: ``SeedSequence(seed, spawn_key=(key,))``
+CALIBRATION_SEED_KEY = 0xCA11
 
 #: stage names of :class:`GenerateStats`, in pipeline order
 STAGES = ("load", "render", "degrade", "evidence", "encode", "write")
@@ -84,12 +98,60 @@ class GenerateStats:
 
 
 @dataclass(frozen=True, eq=False)
+class MeshMotion:
+    """The skinned mesh of a scene (``[body] model = "mesh"``).
+
+    Attributes
+    ----------
+    subject : bpfsim.mesh.SubjectMesh
+        The rig mesh retargeted to the scene's skeleton.
+    surface : bpfsim.render.Surface
+        Its triangles and region colours.
+    matrices : (F, K, 4, 4) ndarray
+        Skinning matrices of every frame, rig rest -> world.
+    """
+
+    subject: object
+    surface: object
+    matrices: np.ndarray
+
+    def vertices(self, f: int) -> np.ndarray:
+        """World vertices (V, 3) m of frame ``f``."""
+        from bpfsim.mesh import skin
+
+        return skin(self.subject.rig, self.matrices[f])
+
+
+@dataclass(frozen=True, eq=False)
 class Prepared:
-    """What the *load* stage produced (see :func:`prepare`)."""
+    """What the *load* stage produced (see :func:`prepare`).
+
+    ``cameras`` are the true cameras (the renderer's); ``given_cameras`` those the
+    sequence hands the tracker (``cameras`` itself without a calibration error);
+    ``mesh`` is a :class:`MeshMotion` or None (cones).
+    """
 
     motion: object
     cameras: list
     frame_rngs: list
+    given_cameras: list | None = None
+    mesh: MeshMotion | None = None
+
+    def __post_init__(self):
+        if self.given_cameras is None:
+            object.__setattr__(self, "given_cameras", self.cameras)
+
+
+def mesh_motion(spec, motion) -> MeshMotion:
+    """Retarget the MakeHuman mesh to ``motion``'s skeleton and skin every frame's bones."""
+    from bpfsim.mesh import REGIONS, bone_matrices, load_rig_mesh, retarget
+    from bpfsim.render.base import Surface
+
+    rig = load_rig_mesh()
+    subject = retarget(rig, motion.clip, girth_scale=spec.body.girth_scale)
+    colours = np.array([spec.body.colours[r] for r in REGIONS], dtype=np.uint8)
+    surface = Surface(rig.faces, rig.face_region, colours)
+    return MeshMotion(subject=subject, surface=surface, matrices=bone_matrices(subject, motion.clip))
 
 
 def prepare(spec) -> Prepared:
@@ -102,10 +164,12 @@ def prepare(spec) -> Prepared:
     Returns
     -------
     Prepared
-        ``motion`` (:class:`bpfsim.scene.Motion`), ``cameras`` (list of Camera),
-        ``frame_rngs`` (one ``numpy.random.Generator`` per motion frame).
+        ``motion`` (:class:`bpfsim.scene.Motion`), ``cameras`` (list of Camera, true),
+        ``frame_rngs`` (one ``numpy.random.Generator`` per motion frame),
+        ``given_cameras`` and ``mesh`` (see :class:`Prepared`).
     """
     from bpfsim.degrade import drop_cameras
+    from bpfsim.rig import calibration_error
     from bpfsim.scene import build_cameras, build_motion
 
     motion = build_motion(spec)
@@ -114,7 +178,15 @@ def prepare(spec) -> Prepared:
     deg = spec.degradations
     if deg.drop_cameras or deg.drop_random:
         cameras = drop_cameras(cameras, rng, names=deg.drop_cameras or (), count=deg.drop_random)
-    return Prepared(motion=motion, cameras=cameras, frame_rngs=rng.spawn(motion.n_frames))
+    given = None
+    err = spec.rig.calibration_error
+    if err is not None:
+        cal_rng = np.random.default_rng(np.random.SeedSequence(spec.seed, spawn_key=(CALIBRATION_SEED_KEY,)))
+        given = calibration_error(cameras, cal_rng, rotation_deg=err.rotation_deg,
+                                  translation_mm=err.translation_mm, focal_pct=err.focal_pct)
+    mesh = mesh_motion(spec, motion) if spec.body.model == "mesh" else None
+    return Prepared(motion=motion, cameras=cameras, frame_rngs=rng.spawn(motion.n_frames), given_cameras=given,
+                    mesh=mesh)
 
 
 def _post(frame: dict, cameras, joints_model, deg, rng, stats: GenerateStats, evidence=None,
@@ -211,6 +283,12 @@ def generate(spec, out_path, *, frames: int | None = None, renderer=None, worker
     fmt = (spec.render.image_format, spec.render.jpeg_quality)
     model_joints = joint_centres(motion.body, motion.configs[:F]) if deg.shadow else None
 
+    mesh = prep.mesh
+    render_body = motion.body
+    if mesh is None and spec.body.girth_scale != 1.0:      # cones wider/thinner than the tracker's
+        render_body = dataclasses.replace(motion.body, radii=motion.body.radii * spec.body.girth_scale)
+    true_cameras = None if prep.given_cameras is cameras else cameras
+
     own_renderer = renderer is None
     if own_renderer:
         from bpfsim.render import make_renderer
@@ -222,7 +300,7 @@ def generate(spec, out_path, *, frames: int | None = None, renderer=None, worker
     pool = ThreadPoolExecutor(max_workers=max(workers, 1), thread_name_prefix="bpfsim-generate")
     try:
         with SequenceWriter(out_path, scene_toml=spec.text, scene=spec.to_dict(), body=motion.body,
-                            cameras=cameras, fps=motion.fps) as writer:
+                            cameras=prep.given_cameras, fps=motion.fps, true_cameras=true_cameras) as writer:
 
             def write_oldest():
                 f, fut = pending.popleft()
@@ -236,7 +314,10 @@ def generate(spec, out_path, *, frames: int | None = None, renderer=None, worker
             t_loop = time.perf_counter()
             for f in range(F):
                 tr = time.perf_counter()
-                frame = renderer.render(motion.body, motion.configs[f], cameras, with_depth=with_depth)
+                if mesh is None:
+                    frame = renderer.render(render_body, motion.configs[f], cameras, with_depth=with_depth)
+                else:
+                    frame = renderer.render_surface(mesh.surface, mesh.vertices(f), cameras, with_depth=with_depth)
                 stats.add("render", time.perf_counter() - tr)
                 jm = None if model_joints is None else model_joints[f]
                 if workers:

@@ -28,6 +28,12 @@ camera that camera sees only part of the body.  (Off the corners instead,
 camera at this field of view.)
 :func:`coverage` measures this for any rig.
 
+Calibration error: a real rig's calibration is never exact.
+:func:`calibration_error` gives the cameras a tracker would be handed after
+an imperfect calibration (each camera turned, moved and its focal length
+changed by given amounts in random directions); the renderer keeps the true
+cameras.
+
 Cameras are named ``C1 .. Cn`` as in HumanEva.  :class:`RigSpec` is the
 frozen description a scene file carries (:meth:`RigSpec.from_dict` checks a
 scene's ``rig`` table key by key).
@@ -43,7 +49,7 @@ import numpy as np
 from bpfsim.tables import dataclass_from_table
 from tracker.camera import Camera, look_at
 
-__all__ = ["HUMANEVA_FPS", "RigSpec", "rig_from_spec", "humaneva_rig", "check_rig", "coverage"]
+__all__ = ["HUMANEVA_FPS", "RigSpec", "rig_from_spec", "humaneva_rig", "check_rig", "coverage", "calibration_error"]
 
 #: frame rate of the HumanEva-II colour cameras, Hz
 HUMANEVA_FPS = 60.0
@@ -285,4 +291,60 @@ def coverage(cameras, centre_xy=(0.0, 0.0), area_m: float = 4.0, person_height_m
                 ok = (z > 0.05) & (uv[:, 0] >= 0) & (uv[:, 0] <= cam.width - 1) \
                     & (uv[:, 1] >= 0) & (uv[:, 1] <= cam.height - 1)
                 out[i, j] += bool(ok.all())
+    return out
+
+
+def calibration_error(cameras, rng: np.random.Generator, *, rotation_deg: float = 0.0,
+                      translation_mm: float = 0.0, focal_pct: float = 0.0) -> list[Camera]:
+    """The cameras as an imperfect calibration would give them.
+
+    Each camera, in order, draws from ``rng``: a rotation axis uniform on the sphere (its
+    orientation is turned by ``rotation_deg`` about that axis through the camera centre),
+    a direction uniform on the sphere (its centre moves ``translation_mm`` that way) and a
+    sign (its focal lengths ``fx, fy`` and the skew scale by ``1 +- focal_pct / 100``).
+    The magnitudes are exact, the directions random; principal point, distortion and
+    image size are kept.
+
+    Parameters
+    ----------
+    cameras : sequence of Camera
+        The true cameras.
+    rng : numpy.random.Generator
+    rotation_deg, translation_mm, focal_pct : float
+        Error magnitudes: degrees, mm, % (all >= 0).
+
+    Returns
+    -------
+    list of Camera
+        Same names and order.
+
+    Raises
+    ------
+    ValueError
+        A negative magnitude, or ``focal_pct >= 50``.
+    """
+    from scipy.spatial.transform import Rotation
+
+    for key, v in (("rotation_deg", rotation_deg), ("translation_mm", translation_mm), ("focal_pct", focal_pct)):
+        if not (np.isfinite(v) and v >= 0):
+            raise ValueError(f"calibration_error: {key} must be a number >= 0, got {v!r}")
+    if focal_pct >= 50:
+        raise ValueError(f"calibration_error: focal_pct must be < 50, got {focal_pct!r}")
+    out = []
+    for cam in cameras:
+        axis = rng.normal(size=3)
+        axis /= np.linalg.norm(axis)
+        shift = rng.normal(size=3)
+        shift /= np.linalg.norm(shift)
+        sign = 1.0 if rng.random() < 0.5 else -1.0
+        dR = Rotation.from_rotvec(axis * math.radians(rotation_deg)).as_matrix()
+        centre = cam.centre + shift * translation_mm / 1000.0
+        R = cam.R @ dR.T                   # the camera's axes in the world (R.T) turn by dR about its centre
+        t = -R @ centre
+        K = np.array(cam.K, dtype=float)
+        f = 1.0 + sign * focal_pct / 100.0
+        K[0, 0] *= f
+        K[0, 1] *= f
+        K[1, 1] *= f
+        out.append(Camera(name=cam.name, K=K, dist=cam.dist.copy(), R=R, t=t, width=cam.width, height=cam.height))
     return out

@@ -44,6 +44,18 @@ File format
                                  #   mount_height_m, target_height_m, hfov_deg, k1, k2,
                                  #   azimuth0_deg, centre_xy, area_m); see bpfsim/rig.py
 
+    [rig.calibration_error]      # optional: the tracker is given wrong calibrations (seeded)
+    rotation_deg = 1.0           #   each camera turned by this angle about a random axis, degrees
+    translation_mm = 10.0        #   its centre moved this far in a random direction, mm
+    focal_pct = 1.0              #   its focal lengths scaled by 1 +- this, % (random sign)
+
+    [body]                       # optional: what is filmed
+    model = "mesh"               #   "cones" (the default: the tracker's own 10 cones) or "mesh" (a
+                                 #   skinned human mesh driven by the MoCap skeleton, bpfsim/mesh.py)
+    girth_scale = 1.0            #   scale across the bones of the rendered body (mesh, or cone radii)
+    [body.colours]               #   mesh only: RGB per region (bpfsim.mesh.REGIONS), e.g.
+    shirt = [200, 50, 50]        #   skin, hair, shirt, trousers, shoes; others keep their defaults
+
     [degradations]               # optional: fields of bpfsim.degrade.Degradations, e.g.
     noise_sigma = 2.0            #   pixel noise, grey levels
     holes = 2                    #   silhouette holes per camera and frame
@@ -79,6 +91,16 @@ Semantics
 * **Placement.** The MoCap frame (y up) maps to the world (z up) by
   :data:`bpfsim.bodyfit.Y_UP_TO_WORLD`; ``heading_deg`` and ``centre`` then act in the
   world's ground plane (heights are kept).
+* **Body.** ``model = "mesh"`` renders the MakeHuman mesh of :mod:`bpfsim.mesh`,
+  retargeted to the subject's skeleton and skinned with the very forward kinematics
+  that give the ground truth; the ground truth and the tracker's cone body (fitted from
+  the skeleton) are unchanged, so the tracker never sees the mesh. ``girth_scale``
+  makes the rendered body thinner (< 1) or wider (> 1) than the cones the tracker is
+  given (for ``model = "cones"`` it scales the rendered cones' radii only).
+* **Calibration error.** The renderer uses the true cameras; the sequence stores both,
+  and the tracker reads the erroneous ones (:func:`bpfsim.rig.calibration_error`,
+  drawn from its own generator seeded by the scene seed, so the frames' randomness
+  is the same with or without it).
 * **Errors.** Every problem raises :class:`SceneError` (a ``ValueError``) whose text
   starts with the scene file and names the dotted key, e.g.
   ``scenes/x.toml: unknown key 'rig.colour'``, ``scenes/x.toml: clip[1].path: no such
@@ -98,7 +120,8 @@ from typing import Any
 
 import numpy as np
 
-__all__ = ["SceneError", "ClipSpec", "SpliceSpec", "PlacementSpec", "CameraSpec", "RenderSpec",
+__all__ = ["SceneError", "ClipSpec", "SpliceSpec", "PlacementSpec", "CameraSpec", "RenderSpec", "BodySpec",
+           "CalibrationErrorSpec", "BODY_MODELS",
            "SceneSpec", "Motion", "load_scene", "parse_scene", "build_motion", "build_cameras",
            "scale_camera", "RIG_PRESETS", "RENDER_BACKENDS", "MAX_IMAGE_SIZE"]
 
@@ -112,6 +135,8 @@ RIG_GEOMETRY_KEYS = ("n_cameras", "radius_m", "mount_height_m", "target_height_m
 RENDER_BACKENDS = ("pyrender", "fake")
 #: largest accepted image side, px
 MAX_IMAGE_SIZE = 8192
+#: bodies accepted by ``body.model``
+BODY_MODELS = ("cones", "mesh")
 
 
 class SceneError(ValueError):
@@ -197,6 +222,8 @@ class CameraSpec:
         Number of cameras used: the rig's first ``cameras``.
     geometry : dict
         :data:`RIG_GEOMETRY_KEYS` the scene sets for its preset (empty: the preset as it is).
+    calibration_error : CalibrationErrorSpec or None
+        Error of the calibrations the tracker is given (None: it gets the true ones).
     """
 
     preset: str | None
@@ -205,6 +232,45 @@ class CameraSpec:
     height: int
     cameras: int
     geometry: dict = field(default_factory=dict)
+    calibration_error: "CalibrationErrorSpec | None" = None
+
+
+@dataclass(frozen=True)
+class CalibrationErrorSpec:
+    """``[rig.calibration_error]``: how wrong the tracker's calibrations are (see :func:`bpfsim.rig.calibration_error`).
+
+    Attributes
+    ----------
+    rotation_deg : float
+        Rotation of every camera about a random axis, degrees (>= 0).
+    translation_mm : float
+        Displacement of every camera centre in a random direction, mm (>= 0).
+    focal_pct : float
+        Relative change of the focal lengths, % (>= 0, < 50; random sign per camera).
+    """
+
+    rotation_deg: float = 0.0
+    translation_mm: float = 0.0
+    focal_pct: float = 0.0
+
+
+@dataclass(frozen=True)
+class BodySpec:
+    """``[body]``: the rendered body.
+
+    Attributes
+    ----------
+    model : str
+        One of :data:`BODY_MODELS`.
+    girth_scale : float
+        Scale across the bones of the rendered body (> 0).
+    colours : dict
+        Region name (:data:`bpfsim.mesh.REGIONS`) -> RGB triple, every region (mesh; empty for cones).
+    """
+
+    model: str = "cones"
+    girth_scale: float = 1.0
+    colours: dict = field(default_factory=dict)
 
 
 @dataclass(frozen=True)
@@ -239,6 +305,7 @@ class SceneSpec:
     degradations : bpfsim.degrade.Degradations
     evidence : bpfsim.evidence.EvidenceSpec
     render : RenderSpec
+    body : BodySpec
     """
 
     path: Path
@@ -253,6 +320,7 @@ class SceneSpec:
     splice: SpliceSpec = SpliceSpec()
     placement: PlacementSpec = PlacementSpec()
     render: RenderSpec = RenderSpec()
+    body: BodySpec = BodySpec()
 
     def rng(self) -> np.random.Generator:
         """A fresh ``numpy.random.Generator`` seeded with :attr:`seed`."""
@@ -369,7 +437,7 @@ def parse_scene(text: str, path) -> SceneSpec:
         raise SceneError(path, "", f"invalid TOML: {exc}") from None
     top = _Table(path, "", data)
     top.check_keys({"name", "seed", "fps", "clip", "splice", "placement", "rig", "degradations", "evidence",
-                    "render"})
+                    "render", "body"})
     name = top.get("name", str, check=lambda s: s.strip() != "", need="a non-empty string")
     seed = top.get("seed", int, check=lambda s: s >= 0, need="an integer >= 0")
     fps = top.get("fps", float, SceneSpec.fps, check=lambda f: 0 < f <= 1000, need="a number in (0, 1000]")
@@ -400,7 +468,39 @@ def parse_scene(text: str, path) -> SceneSpec:
                                need="an integer in 1..100"))
 
     return SceneSpec(path=path, text=text, name=name, seed=seed, fps=fps, clips=clips, splice=splice_spec,
-                     placement=placement, rig=rig, degradations=degradations, evidence=evidence, render=render)
+                     placement=placement, rig=rig, degradations=degradations, evidence=evidence, render=render,
+                     body=_parse_body(top.sub("body")))
+
+
+def _parse_body(t: _Table) -> BodySpec:
+    from bpfsim.mesh import REGION_COLOURS, REGIONS
+
+    t.check_keys({"model", "girth_scale", "colours"})
+    model = t.get("model", str, BodySpec.model, check=lambda m: m in BODY_MODELS,
+                  need=" or ".join(repr(m) for m in BODY_MODELS))
+    girth = t.get("girth_scale", float, BodySpec.girth_scale, check=lambda g: 0.2 <= g <= 5.0,
+                  need="a number in [0.2, 5]")
+    ct = t.sub("colours")
+    ct.check_keys(set(REGIONS))
+    if ct.data and model != "mesh":
+        raise ct.error(next(iter(ct.data)), "region colours apply to body.model = \"mesh\" only")
+    colours = {}
+    for r in (REGIONS if model == "mesh" else ()):
+        v = ct.data.get(r, REGION_COLOURS[r])
+        if (not isinstance(v, (list, tuple)) or len(v) != 3
+                or not all(isinstance(c, int) and not isinstance(c, bool) and 0 <= c <= 255 for c in v)):
+            raise ct.error(r, f"must be an RGB triple of integers in 0..255, got {v!r}")
+        colours[r] = tuple(int(c) for c in v)
+    return BodySpec(model=model, girth_scale=girth, colours=colours)
+
+
+def _parse_calibration_error(t: _Table) -> CalibrationErrorSpec:
+    t.check_keys({"rotation_deg", "translation_mm", "focal_pct"})
+    nonneg = dict(check=lambda v: v >= 0, need="a number >= 0")
+    return CalibrationErrorSpec(
+        rotation_deg=t.get("rotation_deg", float, 0.0, check=lambda v: 0 <= v <= 30, need="a number in [0, 30]"),
+        translation_mm=t.get("translation_mm", float, 0.0, **nonneg),
+        focal_pct=t.get("focal_pct", float, 0.0, check=lambda v: 0 <= v < 50, need="a number in [0, 50)"))
 
 
 def _parse_clips(path: Path, raw) -> tuple[ClipSpec, ...]:
@@ -464,7 +564,8 @@ def _rig_error(t: _Table, exc: ValueError, fallback: str, geometry: dict) -> Sce
 
 
 def _parse_rig(t: _Table) -> CameraSpec:
-    t.check_keys({"preset", "calibration", "width", "height", "cameras", *RIG_GEOMETRY_KEYS})
+    t.check_keys({"preset", "calibration", "width", "height", "cameras", "calibration_error", *RIG_GEOMETRY_KEYS})
+    cal_err = _parse_calibration_error(t.sub("calibration_error")) if "calibration_error" in t.data else None
     has_p, has_c = "preset" in t.data, "calibration" in t.data
     if has_p and has_c:
         raise t.error("calibration", "give either rig.preset or rig.calibration, not both")
@@ -507,7 +608,7 @@ def _parse_rig(t: _Table) -> CameraSpec:
         except ValueError as exc:
             raise _rig_error(t, exc, "width", geometry) from None
     return CameraSpec(preset=preset, calibration=calibration, width=width, height=height, cameras=cameras,
-                      geometry=geometry)
+                      geometry=geometry, calibration_error=cal_err)
 
 
 def _parse_degradations(t: _Table, rig: CameraSpec):

@@ -14,7 +14,10 @@ Metadata records (MCAP ``Metadata``; every value a string):
 ``scene``        ``toml``: the scene file verbatim; ``json``: the parsed :class:`~bpfsim.scene.SceneSpec`
 ``body_model``   ``json``: :meth:`tracker.body.BodyModel.to_dict`
 ``cameras``      ``json``: list of :meth:`tracker.camera.Camera.to_dict` (full calibration,
-                 extrinsics included)
+                 extrinsics included): the calibration the tracker is given
+``true_cameras`` only when the scene has a ``[rig.calibration_error]``: ``json``, the true
+                 cameras the images were rendered with (same format); without it the
+                 given cameras are the true ones
 ``sequence``     ``fps``, ``frame_count``, ``labels`` (JSON list, one per frame),
                  ``joints`` (JSON list of joint names), ``cameras`` (JSON list of names),
                  ``width``, ``height``, ``software`` (``"bpf 0.1.0"``)
@@ -227,13 +230,17 @@ class SequenceWriter:
         Every camera must have the same image size.
     fps : float
         Frame rate, Hz.
+    true_cameras : list of tracker.camera.Camera, optional
+        The cameras the images were rendered with, when ``cameras`` (what the tracker
+        is given) carry a calibration error; same names and order.
 
     Frames go in with :meth:`write_frame` in order ``0, 1, ...``. Leaving the ``with``
     block normally calls :meth:`close` (finish and rename); leaving it by an exception
     calls :meth:`abort` (delete the partial file).
     """
 
-    def __init__(self, path, *, scene_toml: str, scene: dict, body, cameras: Seq, fps: float):
+    def __init__(self, path, *, scene_toml: str, scene: dict, body, cameras: Seq, fps: float,
+                 true_cameras: Seq | None = None):
         from mcap.writer import CompressionType
 
         from bpfsim.mcapio import McapOut
@@ -248,6 +255,9 @@ class SequenceWriter:
         if not (np.isfinite(fps) and fps > 0):
             raise ValueError(f"{self.path}: fps must be positive, got {fps}")
         self.cameras, self.fps = cameras, float(fps)
+        self.true_cameras = None if true_cameras is None else list(true_cameras)
+        if self.true_cameras is not None and [c.name for c in self.true_cameras] != [c.name for c in cameras]:
+            raise ValueError(f"{self.path}: true_cameras must name the same cameras as cameras, in order")
         self.width, self.height = sizes.pop()
         self.n_frames = 0
         self._labels: list[str] = []
@@ -346,6 +356,8 @@ class SequenceWriter:
             self._out.metadata("scene", {"toml": self._scene_toml, "json": _dumps(self._scene)})
             self._out.metadata("body_model", {"json": _dumps(self._body.to_dict())})
             self._out.metadata("cameras", {"json": _dumps([c.to_dict() for c in self.cameras])})
+            if self.true_cameras is not None:
+                self._out.metadata("true_cameras", {"json": _dumps([c.to_dict() for c in self.true_cameras])})
             self._out.metadata("sequence", {
                 "fps": repr(self.fps), "frame_count": str(self.n_frames), "labels": _dumps(self._labels),
                 "joints": _dumps(list(JOINTS)), "cameras": _dumps([c.name for c in self.cameras]),
@@ -395,6 +407,7 @@ class Sequence:
     ----------
     path : Path
     cameras : list of tracker.camera.Camera
+        The calibration the tracker is given.
     body : tracker.body.BodyModel
     fps : float
     labels : list of str, length F
@@ -409,6 +422,9 @@ class Sequence:
         The scene file's text.
     software : str
         Writer version, e.g. ``"bpf 0.1.0"``.
+    true_cameras : list of tracker.camera.Camera
+        The cameras the images were rendered with (``cameras`` itself unless the scene
+        has a calibration error).
     """
 
     path: Path
@@ -424,6 +440,11 @@ class Sequence:
     scene: dict
     scene_toml: str
     software: str
+    true_cameras: list | None = None
+
+    def __post_init__(self):
+        if self.true_cameras is None:
+            object.__setattr__(self, "true_cameras", self.cameras)
 
     @property
     def n_frames(self) -> int:
@@ -527,6 +548,8 @@ def read_sequence(path, load_images: bool = False, threads: int | None = None) -
             fps = float(seq_meta["fps"])
             labels_meta = json.loads(seq_meta["labels"])
             cameras = [Camera.from_dict(d) for d in json.loads(meta["cameras"]["json"])]
+            true_cameras = ([Camera.from_dict(d) for d in json.loads(meta["true_cameras"]["json"])]
+                            if "true_cameras" in meta else None)
             body = BodyModel.from_dict(json.loads(meta["body_model"]["json"]))
             scene = json.loads(meta["scene"]["json"])
             C = len(cameras)
@@ -589,7 +612,8 @@ def read_sequence(path, load_images: bool = False, threads: int | None = None) -
         a.flags.writeable = False
     return Sequence(path=path, cameras=cameras, body=body, fps=fps, labels=labels, gt_config=gt_config,
                     gt_joints=gt_joints, silhouettes=sil, edges=edges, images=images, scene=scene,
-                    scene_toml=meta["scene"]["toml"], software=seq_meta.get("software", ""))
+                    scene_toml=meta["scene"]["toml"], software=seq_meta.get("software", ""),
+                    true_cameras=true_cameras)
 
 
 @dataclass(frozen=True, eq=False)

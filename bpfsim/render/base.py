@@ -18,6 +18,14 @@ and returns a dict of arrays indexed by camera in the order given:
 ``"depth"`` : (C, H, W) float32, only with ``with_depth=True``
     Camera-frame depth ``Zc`` (m) of the visible surface, 0 on background.
 
+``Renderer.render_surface(surface, vertices, cameras)`` draws a triangle mesh
+instead -- the skinned human body of :mod:`bpfsim.mesh`, which the tracker does
+not model -- and returns the same dict: ``surface`` (:class:`Surface`) holds the
+triangles and one colour per clothing region, ``vertices`` (V, 3) the posed
+vertices of this frame in the world frame (m).  The image shows each region in
+its colour (shaded by the backend as it shades cones), so that sleeves, waist
+and collar make edges inside the silhouette, as real clothing does.
+
 Pixel ``(row, col)`` covers the pixel coordinates ``u in [col - 0.5,
 col + 0.5)``, ``v in [row - 0.5, row + 0.5)``: pixel centres are at integer
 ``(u, v)``, as in :meth:`tracker.camera.Camera.project`.
@@ -38,6 +46,7 @@ from __future__ import annotations
 
 import functools
 from abc import ABC, abstractmethod
+from dataclasses import dataclass
 from typing import Sequence
 
 import numpy as np
@@ -54,6 +63,9 @@ __all__ = [
     "undistorted_grid",
     "check_render_inputs",
     "body_transforms",
+    "Surface",
+    "check_surface_inputs",
+    "vertex_normals",
 ]
 
 #: per-segment RGB colour (order of :data:`tracker.body.SEGMENTS`); grey levels
@@ -237,8 +249,88 @@ def undistorted_grid(camera: Camera) -> np.ndarray:
     return _undistorted_grid(key)
 
 
+@dataclass(frozen=True, eq=False)
+class Surface:
+    """A triangle mesh to draw, with one colour per region (see module docs).
+
+    Attributes
+    ----------
+    faces : (T, 3) ndarray of int32
+        Triangles, indices into the vertex array given to ``render_surface``;
+        counter-clockwise seen from outside.
+    face_region : (T,) ndarray of int
+        Region index of every triangle, ``0 <= face_region < R``.
+    colours : (R, 3) ndarray of uint8
+        RGB of every region.
+    """
+
+    faces: np.ndarray
+    face_region: np.ndarray
+    colours: np.ndarray
+
+    def __post_init__(self):
+        f = np.array(self.faces, dtype=np.int32)          # private, read-only copies
+        r = np.array(self.face_region, dtype=np.int64)
+        c = np.array(self.colours)
+        if f.ndim != 2 or f.shape[1] != 3 or f.shape[0] == 0 or f.min() < 0:
+            raise ValueError(f"Surface: faces must be a non-empty (T, 3) array of vertex indices, got shape {f.shape}")
+        if r.shape != (f.shape[0],):
+            raise ValueError(f"Surface: face_region must have shape ({f.shape[0]},), got {r.shape}")
+        if c.ndim != 2 or c.shape[1] != 3 or r.min() < 0 or r.max() >= c.shape[0]:
+            raise ValueError(f"Surface: colours must be (R, 3) with R > every face_region, got {c.shape}")
+        if not np.issubdtype(c.dtype, np.integer) or c.min() < 0 or c.max() > 255:
+            raise ValueError("Surface: colours must be integers in 0..255")
+        for k, v in (("faces", f), ("face_region", r), ("colours", c.astype(np.uint8))):
+            v.flags.writeable = False
+            object.__setattr__(self, k, v)
+
+    @property
+    def n_vertices_needed(self) -> int:
+        """Smallest vertex count the faces can index."""
+        return int(self.faces.max()) + 1
+
+
+def check_surface_inputs(surface: Surface, vertices, cameras: Sequence[Camera]) -> tuple[np.ndarray, list, tuple]:
+    """Validate ``render_surface`` arguments: ``vertices`` -> (V, 3) float, cameras -> list, size ``(H, W)``.
+
+    Raises
+    ------
+    ValueError
+        Not a :class:`Surface`, vertices of the wrong shape or not finite, too few for
+        the faces, no cameras, or cameras of different image sizes.
+    """
+    if not isinstance(surface, Surface):
+        raise ValueError(f"render_surface: surface must be a bpfsim.render.Surface, got {type(surface).__name__}")
+    v = np.asarray(vertices, dtype=float)
+    if v.ndim != 2 or v.shape[1] != 3 or v.shape[0] < surface.n_vertices_needed or not np.all(np.isfinite(v)):
+        raise ValueError(f"render_surface: vertices must be finite, of shape (V >= {surface.n_vertices_needed}, 3), "
+                         f"got shape {v.shape}")
+    cameras = list(cameras)
+    if not cameras:
+        raise ValueError("render_surface: no cameras")
+    for c in cameras:
+        if not isinstance(c, Camera):
+            raise ValueError(f"render_surface: cameras must be tracker.camera.Camera, got {type(c).__name__}")
+    sizes = {(c.height, c.width) for c in cameras}
+    if len(sizes) != 1:
+        raise ValueError("render_surface: all cameras must share one image size, got "
+                         + ", ".join(f"{c.name} {c.width}x{c.height}" for c in cameras))
+    return v, cameras, sizes.pop()
+
+
+def vertex_normals(vertices: np.ndarray, faces: np.ndarray) -> np.ndarray:
+    """Area-weighted unit vertex normals ``(V, 3)`` of a triangle mesh (outward for CCW faces)."""
+    tri = vertices[faces]
+    fn = np.cross(tri[:, 1] - tri[:, 0], tri[:, 2] - tri[:, 0])
+    V = vertices.shape[0]
+    idx = faces.ravel()
+    n = np.stack([np.bincount(idx, weights=np.repeat(fn[:, i], 3), minlength=V) for i in range(3)], axis=1)
+    norm = np.linalg.norm(n, axis=1, keepdims=True)
+    return n / np.where(norm > 0, norm, 1.0)
+
+
 class Renderer(ABC):
-    """Draws the cone body as calibrated cameras see it (see module docs).
+    """Draws the cone body (or a mesh) as calibrated cameras see it (see module docs).
 
     Renderers hold resources (GL contexts, caches): use them as context
     managers or call :meth:`close`.
@@ -266,6 +358,29 @@ class Renderer(ABC):
             ``"image"`` (C, H, W, 3) uint8 RGB, ``"silhouette"`` (C, H, W)
             bool, and with ``with_depth`` ``"depth"`` (C, H, W) float32 m.
         """
+
+    def render_surface(self, surface: Surface, vertices: np.ndarray, cameras: Sequence[Camera], *,
+                       with_depth: bool = False) -> dict[str, np.ndarray]:
+        """Render a triangle mesh (posed ``vertices``, world frame, m) into every camera.
+
+        Parameters
+        ----------
+        surface : Surface
+            Triangles and region colours.
+        vertices : (V, 3) ndarray
+            This frame's vertices, world frame, m.
+        cameras : sequence of tracker.camera.Camera
+            ``C`` cameras sharing one image size ``W x H``.
+        with_depth : bool
+            Also return ``"depth"``.
+
+        Returns
+        -------
+        dict
+            As :meth:`render`: ``"image"`` (C, H, W, 3) uint8 RGB, ``"silhouette"``
+            (C, H, W) bool, with ``with_depth`` ``"depth"`` (C, H, W) float32 m.
+        """
+        raise NotImplementedError(f"{type(self).__name__} does not render meshes")
 
     def close(self) -> None:
         """Release resources; the renderer cannot be used afterwards."""

@@ -25,6 +25,16 @@ interpenetrate.
 Points far outside the field of view (normalised radius beyond 1.25 times
 the image corners') are projected with the distortion factor frozen at that
 radius, because the distortion polynomial folds back further out.
+
+Meshes (:meth:`FakeRenderer.render_surface`): the vertices are projected the
+same way and every triangle is scan-converted into a z-buffer (a numba
+kernel, looping over triangles and the pixel centres of each one's bounding
+box: a pixel is covered when its centre lies inside or on the projected
+triangle, and keeps the nearest triangle by depth interpolated linearly in
+the image).  Each pixel takes its triangle's region colour, flat; ``"depth"``
+is the interpolated camera depth.  Triangles with a vertex nearer than
+``znear`` are skipped.  Straight projected edges make the same sub-pixel
+approximation as for cones.
 """
 
 from __future__ import annotations
@@ -37,8 +47,8 @@ import numpy as np
 from tracker.body import SEGMENTS, BodyModel
 from tracker.camera import Camera
 
-from .base import (BACKGROUND, SEGMENT_COLOURS, Renderer, body_transforms, check_render_inputs,
-                   cone_outline_points, undistorted_grid)
+from .base import (BACKGROUND, SEGMENT_COLOURS, Renderer, Surface, body_transforms, check_render_inputs,
+                   check_surface_inputs, cone_outline_points, undistorted_grid)
 
 __all__ = ["FakeRenderer"]
 
@@ -99,6 +109,38 @@ def _inset_hull(points: np.ndarray, d: float = 0.5) -> np.ndarray | None:
     return out
 
 
+def rasterise(uv: np.ndarray, z: np.ndarray, faces: np.ndarray, height: int, width: int,
+              znear: float = 0.05) -> tuple[np.ndarray, np.ndarray]:
+    """Z-buffer scan conversion of projected triangles (see module docs).
+
+    Parameters
+    ----------
+    uv : (V, 2) float
+        Projected vertices, px (pixel centres at integers).
+    z : (V,) float
+        Camera depths, m.
+    faces : (T, 3) int
+    height, width : int
+        Image size, px.
+    znear : float
+        Triangles with a vertex nearer than this (m) are skipped.
+
+    Returns
+    -------
+    depth : (H, W) float64
+        Depth of the nearest triangle, ``inf`` where none.
+    face : (H, W) int32
+        Index of the nearest triangle, -1 where none.
+    """
+    from ._zbuffer import zbuffer     # numba, compiled once and cached on disk
+
+    zbuf = np.full((height, width), np.inf)
+    fid = np.full((height, width), -1, np.int32)
+    zbuffer(np.ascontiguousarray(uv, dtype=np.float64), np.ascontiguousarray(z, dtype=np.float64),
+             np.ascontiguousarray(faces, dtype=np.int32), float(znear), zbuf, fid)
+    return zbuf, fid
+
+
 class FakeRenderer(Renderer):
     """Flat-coloured convex-hull cones, painted far to near (see module docs).
 
@@ -156,6 +198,29 @@ class FakeRenderer(Renderer):
                 if with_depth:
                     cv2.fillConvexPoly(depths[ci], hull, float(zmid[s]), lineType=cv2.LINE_8, shift=_SHIFT)
         out = {"image": images, "silhouette": sils.astype(bool)}
+        if with_depth:
+            out["depth"] = depths
+        return out
+
+    def render_surface(self, surface: Surface, vertices: np.ndarray, cameras: Sequence[Camera], *,
+                       with_depth: bool = False) -> dict[str, np.ndarray]:
+        """Render a mesh (``vertices`` (V, 3), world, m) into every camera; see :meth:`Renderer.render_surface`."""
+        v, cameras, (H, W) = check_surface_inputs(surface, vertices, cameras)
+        C = len(cameras)
+        images = np.empty((C, H, W, 3), np.uint8)
+        sils = np.empty((C, H, W), bool)
+        depths = np.zeros((C, H, W), np.float32) if with_depth else None
+        palette = surface.colours[surface.face_region]                     # (T, 3)
+        for ci, cam in enumerate(cameras):
+            uv, z = _project(cam, v)
+            zbuf, fid = rasterise(uv, z, surface.faces, H, W, self.znear)
+            hit = fid >= 0
+            sils[ci] = hit
+            images[ci] = self.background
+            images[ci][hit] = palette[fid[hit]]
+            if with_depth:
+                depths[ci][hit] = zbuf[hit]
+        out = {"image": images, "silhouette": sils}
         if with_depth:
             out["depth"] = depths
         return out

@@ -24,6 +24,14 @@ How a frame is made
    :func:`~bpfsim.render.base.undistorted_grid` (``cv2.undistortPoints``).
    A camera with no distortion and no skew skips this step.
 
+Meshes (:meth:`PyrenderRenderer.render_surface`): a triangle mesh given as
+a :class:`~bpfsim.render.base.Surface` (faces and region colours) and this
+frame's world vertices is drawn as one primitive per region, with smooth
+area-weighted vertex normals recomputed every frame; the frame's mesh
+replaces the previous one in the scene (pyrender uploads it once and the
+cameras of the frame share it).  The cones and a mesh never share a scene:
+drawing one removes the other.
+
 Lighting: PBR (``shading="pbr"``, the default) with ambient light, a key
 light from above and a headlight on the camera, so cones are shaded round
 their axis and every visible surface is lit; ``shading="flat"`` gives plain
@@ -66,8 +74,8 @@ import numpy as np
 from tracker.body import SEGMENTS, BodyModel
 from tracker.camera import Camera
 
-from .base import (BACKGROUND, SEGMENT_COLOURS, Renderer, body_transforms, check_render_inputs,
-                   undistorted_grid)
+from .base import (BACKGROUND, SEGMENT_COLOURS, Renderer, Surface, body_transforms, check_render_inputs,
+                   check_surface_inputs, undistorted_grid, vertex_normals)
 
 __all__ = ["PyrenderRenderer", "opencv_to_opengl_pose", "frustum_mesh", "osmesa_library_available",
            "import_pyrender"]
@@ -266,8 +274,13 @@ class _View:
         self.model_key = None
         self.seg_nodes = []
         self.body_token = None
+        self.surface_node = None
+        self.materials = {}
 
     def set_model(self, model: BodyModel, renderer: "PyrenderRenderer"):
+        if self.surface_node is not None:
+            self.scene.remove_node(self.surface_node)
+            self.surface_node = None
         key = (model.radii.tobytes(), model.lengths.tobytes())
         if key == self.model_key:
             return
@@ -290,10 +303,44 @@ class _View:
         self.model_key = key
         self.body_token = None
 
+    def _material(self, rgb, renderer: "PyrenderRenderer"):
+        key = tuple(int(c) for c in rgb)
+        mat = self.materials.get(key)
+        if mat is None:
+            colour = np.asarray(key, float) / 255.0
+            if renderer.shading == "pbr":   # linearise, as for the cones
+                colour = colour ** 2.2
+            mat = self.materials[key] = self.pyrender.MetallicRoughnessMaterial(
+                baseColorFactor=np.append(colour, 1.0), metallicFactor=0.0, roughnessFactor=renderer.roughness)
+        return mat
+
+    def set_surface(self, parts, colours, vertices: np.ndarray, normals: np.ndarray, renderer: "PyrenderRenderer"):
+        """Show this frame's mesh (one primitive per region ``parts``) instead of anything shown before."""
+        pr = self.pyrender
+        for node in self.seg_nodes:
+            self.scene.remove_node(node)
+        self.seg_nodes, self.model_key, self.body_token = [], None, None
+        if self.surface_node is not None:
+            self.scene.remove_node(self.surface_node)
+        prims = [pr.Primitive(positions=vertices[vidx].astype(np.float32), normals=normals[vidx].astype(np.float32),
+                              indices=local, material=self._material(colours[r], renderer), mode=4)  # 4: TRIANGLES
+                 for r, vidx, local in parts]
+        self.surface_node = self.scene.add(pr.Mesh(primitives=prims), name="surface", pose=np.eye(4))
+
     def close(self):
         if self.gl is not None:
             self.gl.delete()
             self.gl = None
+
+
+def _region_parts(surface: Surface) -> list:
+    """Per region present: ``(region, vertex indices (n,), faces (t, 3) into those)``."""
+    parts = []
+    for r in np.unique(surface.face_region):
+        f = surface.faces[surface.face_region == r]
+        vidx, local = np.unique(f, return_inverse=True)
+        parts.append((int(r), vidx, local.reshape(-1, 3).astype(np.uint32)))
+    return parts
 
 
 def _frame_with_minus_z(direction) -> np.ndarray:
@@ -365,6 +412,7 @@ class PyrenderRenderer(Renderer):
         self._optics: dict[tuple, _Optics] = {}
         self._closed = False
         self._frame = 0
+        self._parts: dict = {}
         #: wall time of the last :meth:`render`, split into "render" (GL) and "remap", s
         self.last_timing = {"render": 0.0, "remap": 0.0}
 
@@ -386,15 +434,47 @@ class PyrenderRenderer(Renderer):
     def render(self, model: BodyModel, x: np.ndarray, cameras: Sequence[Camera], *,
                with_depth: bool = False) -> dict[str, np.ndarray]:
         """Render ``x`` (31,) into every camera; see :meth:`Renderer.render`."""
-        import time
-
-        import cv2
-
         if self._closed:
             raise ValueError("PyrenderRenderer: render() after close()")
         x, cameras, (H, W) = check_render_inputs(model, x, cameras)
         T = body_transforms(model, x)
         self._frame += 1
+
+        def pose_body(view):
+            view.set_model(model, self)
+            if view.body_token != self._frame:
+                for node, M in zip(view.seg_nodes, T):
+                    view.scene.set_pose(node, M)
+                view.body_token = self._frame
+
+        return self._draw(pose_body, cameras, H, W, with_depth)
+
+    def render_surface(self, surface: Surface, vertices: np.ndarray, cameras: Sequence[Camera], *,
+                       with_depth: bool = False) -> dict[str, np.ndarray]:
+        """Render a mesh (``vertices`` (V, 3), world, m) into every camera; see :meth:`Renderer.render_surface`."""
+        if self._closed:
+            raise ValueError("PyrenderRenderer: render_surface() after close()")
+        v, cameras, (H, W) = check_surface_inputs(surface, vertices, cameras)
+        parts = self._parts.get(id(surface))
+        if parts is None or parts[0] is not surface:
+            parts = (surface, _region_parts(surface))
+            self._parts = {id(surface): parts}
+        normals = vertex_normals(v, surface.faces)
+        self._frame += 1
+
+        def pose_surface(view):
+            if view.body_token != self._frame:
+                view.set_surface(parts[1], surface.colours, v, normals, self)
+                view.body_token = self._frame
+
+        return self._draw(pose_surface, cameras, H, W, with_depth)
+
+    def _draw(self, pose_scene, cameras, H: int, W: int, with_depth: bool) -> dict[str, np.ndarray]:
+        """Render the scene, posed by ``pose_scene(view)``, into every camera (distortion by remap)."""
+        import time
+
+        import cv2
+
         C = len(cameras)
         images = np.empty((C, H, W, 3), np.uint8)
         sils = np.empty((C, H, W), bool)
@@ -405,11 +485,7 @@ class PyrenderRenderer(Renderer):
             t0 = time.perf_counter()
             opt = self._optics_for(cam)
             view = self._view_for(opt.canvas)
-            view.set_model(model, self)
-            if view.body_token != self._frame:
-                for node, M in zip(view.seg_nodes, T):
-                    view.scene.set_pose(node, M)
-                view.body_token = self._frame
+            pose_scene(view)
             cam_gl = view.camera
             cam_gl.fx, cam_gl.fy, cam_gl.cx, cam_gl.cy = opt.fx, opt.fy, opt.cx, opt.cy
             pose = opencv_to_opengl_pose(cam.R, cam.t)
