@@ -10,7 +10,9 @@
 ``joints.json``             the same: ``{"joint_names", "joints": F x 15 x 3, "config_names",
                             "config": F x 31, "fps", "units", "frame"}``
 ``motion.bvh``              the ground-truth motion of the cone body as BVH (cm, y up; see
-                            :mod:`bpfsim.mocap.bvh`), for Blender or any BVH viewer
+                            :mod:`bpfsim.mocap.bvh`), for Blender or any BVH viewer: the body
+                            at the true 31-D configurations, whose joint centres differ from
+                            the MoCap joints of ``joints.csv`` by the fit (2-12 mm)
 ``opencv/<cam>.yml``        ``opencv``: one OpenCV ``FileStorage`` YAML per camera --
                             ``camera_name``, ``image_width``, ``image_height``,
                             ``camera_matrix`` (3 x 3), ``distortion_coefficients`` (1 x 5),
