@@ -6,7 +6,7 @@ or reuse it) -> models (reuse or train) -> floor (PCA floor, if asked) ->
 track (every run with every seed, one run file each) -> write
 (``results.md``, ``results.csv``, ``results.json``, ``figures/``).
 
-Progress (step headers, tqdm bars) goes to stderr; the results table
+Progress (step headers; bars on a terminal, plain lines in a log: :mod:`bpfsim.progress`) goes to stderr; the results table
 (Markdown) and the paths written to stdout.  Outputs that are up to date are
 reused, so an interrupted experiment picks up where it stopped; ``--fresh``
 redoes everything.

@@ -2,7 +2,8 @@
 
 Steps: load (parse the scene, build the motion and cameras) -> render (with
 degradations and evidence) -> write (one MCAP, atomically; see :mod:`bpfsim.generate`
-and :mod:`bpfsim.seqio`).  A tqdm progress bar goes to stderr; a one-line summary
+and :mod:`bpfsim.seqio`).  Progress goes to stderr (a bar on a terminal, a plain line every few seconds in a log:
+:mod:`bpfsim.progress`); a one-line summary
 (frames, cameras, size, rate) to stdout.
 """
 
