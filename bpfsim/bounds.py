@@ -17,8 +17,8 @@ centres) against the sequence's ground truth:
   every limb right.  The paper's one-sided silhouette term leaves it loose
   (about 15 mm on walk-s16); the coverage term tightens it.
 
-The subject mean comes from the tracked subject's other clips, as for tracking
-(:func:`bpfsim.training.tracked_subject_mean`).  ``tools/activity_bound.py``
+The subject mean is found as for tracking (:func:`subject_space`): the tracked
+subject's reference or other clips, else the training population's mean.  ``tools/activity_bound.py``
 prints the three figures for a sequence.
 """
 
@@ -40,26 +40,22 @@ COARSE_GRID = _grid(0.04, 0.01)
 FINE_GRID = _grid(0.01, 0.0025)
 
 
-def subject_space(sequence, models):
+def subject_space(sequence, models, subject_clips=(), mode: str = "auto"):
     """``(space, mean)``: the activity space of ``models`` (path or ActivityModels) and the
-    tracked subject's mean limb vector (22,) rad, from the subject's other clips.
-
-    Raises
-    ------
-    ValueError
-        The sequence names no MoCap clips to find the subject by.
+    tracked subject's mean limb vector (22,) rad, found as for tracking
+    (:func:`bpfsim.tracking.subject_mean_for`: ``subject_clips``, else the scene's
+    ``[subject] reference_clips``, else the subject's other indexed clips, else -- mode
+    ``"auto"`` -- the training population's mean).
     """
-    from bpfsim.tracking import sequence_clips
+    from bpfsim.tracking import sequence_clips, sequence_reference_clips
     from bpfsim.training import tracked_subject_mean
     from tracker.activity import ActivityModels
 
     if not isinstance(models, ActivityModels):
         models = ActivityModels.load(models)
-    clips = sequence_clips(sequence)
-    if not clips:
-        raise ValueError(f"{sequence.path}: the sequence names no MoCap clips, so the subject's mean pose "
-                         "for the activity space cannot be found")
-    return models.space, tracked_subject_mean(models, clips)
+    refs = list(subject_clips) or sequence_reference_clips(sequence)
+    mode = "population" if mode == "adaptive" else mode
+    return models.space, tracked_subject_mean(models, sequence_clips(sequence), reference_clips=refs, mode=mode)
 
 
 def fit_translation(body, x: np.ndarray, evidence, terms) -> np.ndarray:

@@ -319,7 +319,7 @@ def summarise(log: RunLog) -> dict:
     smooth_s = float(log.run.get("config", {}).get("smooth_s", 0.2))
     out = summarise_frames(log.array("error_mm"), log.array("seconds"),
                            [f["activity"] for f in log.frames], [f["label"] for f in log.frames],
-                           int(round(smooth_s * fps)), log.run.get("model_names", ()))
+                           int(round(smooth_s * fps)), log.run.get("model_names", ()), fps=fps)
     out.update(joint_errors(log))
     out["complete"] = log.complete
     return out

@@ -27,6 +27,11 @@ File format
     [splice]
     blend_frames = 10            # optional: frames of each clip-to-clip transition (>= 0)
 
+    [subject]                    # optional: MoCap of the same person, not rendered
+    reference_clips = ["cmu/16_16.amc"]   # the tracker's subject mean pose comes from these
+                                 #   (default: the subject's other clips in the clip index,
+                                 #   else the training population's mean; bpfsim/training.py)
+
     [placement]
     centre = true                # optional: move the root path's bounding box centre to x = y = 0
     heading_deg = 45.0           # optional: turn the motion so its overall direction of travel
@@ -120,7 +125,7 @@ from typing import Any
 
 import numpy as np
 
-__all__ = ["SceneError", "ClipSpec", "SpliceSpec", "PlacementSpec", "CameraSpec", "RenderSpec", "BodySpec",
+__all__ = ["SceneError", "ClipSpec", "SubjectSpec", "SpliceSpec", "PlacementSpec", "CameraSpec", "RenderSpec", "BodySpec",
            "CalibrationErrorSpec", "BODY_MODELS",
            "SceneSpec", "Motion", "load_scene", "parse_scene", "build_motion", "build_cameras",
            "scale_camera", "RIG_PRESETS", "RENDER_BACKENDS", "MAX_IMAGE_SIZE"]
@@ -180,6 +185,23 @@ class ClipSpec:
     asf: Path | None = None
     start: int | None = None
     stop: int | None = None
+
+
+@dataclass(frozen=True)
+class SubjectSpec:
+    """``[subject]``: MoCap of the filmed person other than the clips rendered.
+
+    Attributes
+    ----------
+    reference_clips : tuple of Path
+        Clips of the same subject (never the rendered ones) that give the
+        tracker the subject's mean pose (:func:`bpfsim.training.tracked_subject_mean`),
+        resolved against the scene file's folder.  Empty: the tracker looks the
+        subject's other clips up in the clip index, else uses the training
+        population's mean.
+    """
+
+    reference_clips: tuple = ()
 
 
 @dataclass(frozen=True)
@@ -318,6 +340,7 @@ class SceneSpec:
     evidence: Any
     fps: float = 60.0
     splice: SpliceSpec = SpliceSpec()
+    subject: SubjectSpec = SubjectSpec()
     placement: PlacementSpec = PlacementSpec()
     render: RenderSpec = RenderSpec()
     body: BodySpec = BodySpec()
@@ -436,7 +459,7 @@ def parse_scene(text: str, path) -> SceneSpec:
     except tomllib.TOMLDecodeError as exc:
         raise SceneError(path, "", f"invalid TOML: {exc}") from None
     top = _Table(path, "", data)
-    top.check_keys({"name", "seed", "fps", "clip", "splice", "placement", "rig", "degradations", "evidence",
+    top.check_keys({"name", "seed", "fps", "clip", "splice", "subject", "placement", "rig", "degradations", "evidence",
                     "render", "body"})
     name = top.get("name", str, check=lambda s: s.strip() != "", need="a non-empty string")
     seed = top.get("seed", int, check=lambda s: s >= 0, need="an integer >= 0")
@@ -448,6 +471,8 @@ def parse_scene(text: str, path) -> SceneSpec:
     sp.check_keys({"blend_frames"})
     splice_spec = SpliceSpec(sp.get("blend_frames", int, SpliceSpec.blend_frames, check=lambda b: b >= 0,
                                     need="an integer >= 0"))
+
+    subject = _parse_subject(top.sub("subject"), clips)
 
     pl = top.sub("placement")
     pl.check_keys({"centre", "heading_deg"})
@@ -467,7 +492,7 @@ def parse_scene(text: str, path) -> SceneSpec:
                         rd.get("jpeg_quality", int, RenderSpec.jpeg_quality, check=lambda q: 1 <= q <= 100,
                                need="an integer in 1..100"))
 
-    return SceneSpec(path=path, text=text, name=name, seed=seed, fps=fps, clips=clips, splice=splice_spec,
+    return SceneSpec(path=path, text=text, name=name, seed=seed, fps=fps, clips=clips, splice=splice_spec, subject=subject,
                      placement=placement, rig=rig, degradations=degradations, evidence=evidence, render=render,
                      body=_parse_body(top.sub("body")))
 
@@ -501,6 +526,25 @@ def _parse_calibration_error(t: _Table) -> CalibrationErrorSpec:
         rotation_deg=t.get("rotation_deg", float, 0.0, check=lambda v: 0 <= v <= 30, need="a number in [0, 30]"),
         translation_mm=t.get("translation_mm", float, 0.0, **nonneg),
         focal_pct=t.get("focal_pct", float, 0.0, check=lambda v: 0 <= v < 50, need="a number in [0, 50)"))
+
+
+def _parse_subject(t: "_Table", clips) -> SubjectSpec:
+    t.check_keys({"reference_clips"})
+    refs = t.data.get("reference_clips", [])
+    if not isinstance(refs, list) or not all(isinstance(r, str) and r.strip() for r in refs):
+        raise t.error("reference_clips", f"must be a list of clip paths, got {refs!r}")
+    out, rendered = [], {c.path.resolve() for c in clips}
+    for k, rel in enumerate(refs):
+        p = t.path.parent / rel
+        if not p.is_file():
+            raise t.error(f"reference_clips[{k}]", f"no such file '{rel}' (looked for {p})")
+        if p.suffix.lower() not in (".amc", ".bvh"):
+            raise t.error(f"reference_clips[{k}]", f"must be an .amc or .bvh file, got '{p.name}'")
+        if p.resolve() in rendered:
+            raise t.error(f"reference_clips[{k}]", f"'{rel}' is rendered in this scene; the subject's mean "
+                                                   "must come from other clips")
+        out.append(p)
+    return SubjectSpec(reference_clips=tuple(out))
 
 
 def _parse_clips(path: Path, raw) -> tuple[ClipSpec, ...]:
@@ -727,13 +771,15 @@ def build_motion(spec: SceneSpec) -> Motion:
         A malformed motion file (names the file and line).
     """
     from bpfsim.bodyfit import clip_configurations, fit_body_model, mocap_joint_centres
-    from bpfsim.mocap import first_clean_frame, load_clip
+    from bpfsim.clipindex import load_indexed_clip
+    from bpfsim.mocap import first_clean_frame
     from bpfsim.mocap.splice import splice
 
     clips, firsts, src_fps = [], [], []
     for i, cs in enumerate(spec.clips):
         key = f"clip[{i}]"
-        clip = load_clip(cs.path, asf=cs.asf)
+        # as the clip folder's index.toml says (BVH length unit, T-pose/reset frames skipped)
+        clip = load_indexed_clip(cs.path, asf=cs.asf)
         lo, hi = clip.first_frame, clip.first_frame + clip.n_frames
         a = lo if cs.start is None else cs.start
         b = hi if cs.stop is None else cs.stop

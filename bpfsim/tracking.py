@@ -54,7 +54,8 @@ from tracker.apf import AnnealedPF
 from tracker.dynamics import check_noise_cov, noise_covariance
 from tracker.weighting import DEFAULT_TERMS, Evidence, check_terms, log_weights
 
-__all__ = ["RunConfig", "RunResult", "track_sequence", "summarise_frames", "activity_accuracy", "LOST_MM"]
+__all__ = ["RunConfig", "RunResult", "track_sequence", "summarise_frames", "activity_accuracy", "switch_delay",
+           "subject_mean_for", "LOST_MM"]
 
 METHODS = ("apf", "hmm", "hybrid")
 
@@ -74,6 +75,9 @@ class RunConfig:
     terms: tuple = DEFAULT_TERMS       # weighting-function error terms (tracker.weighting.TERMS)
     noise_cov: str = "full"            # structure of the dispersion covariance P: "full" or "diagonal"
     refine_layers: int = 2             # hybrid: final layers per frame that refine in the full 31-D space
+    subject_mean: str = "auto"         # tracked subject's mean pose: auto, clips, population, adaptive
+    subject_clips: tuple = ()          # reference clips of the tracked subject (paths, or ACTIVITY=PATH)
+    subject_adapt_s: float = 2.0       # adaptive: time constant of the online adaptation, s
 
     def __post_init__(self):
         if self.method not in METHODS and not is_plugin(self.method):
@@ -88,6 +92,13 @@ class RunConfig:
         check_noise_cov(self.noise_cov)
         if self.method in ("hmm", "hybrid") and not self.models:
             raise ValueError(f"method {self.method!r} needs trained activity models (--models DIR; see 'bpfsim train')")
+        from bpfsim.training import SUBJECT_MEAN_MODES
+
+        if self.subject_mean not in SUBJECT_MEAN_MODES:
+            raise ValueError(f"unknown subject mean {self.subject_mean!r}; choose one of {list(SUBJECT_MEAN_MODES)}")
+        object.__setattr__(self, "subject_clips", tuple(str(c) for c in self.subject_clips))
+        if not self.subject_adapt_s > 0:
+            raise ValueError(f"subject_adapt_s must be > 0 s, got {self.subject_adapt_s}")
         if self.method == "hybrid" and not 1 <= self.refine_layers < self.layers:
             raise ValueError(f"hybrid needs 1 <= refine_layers < layers, got refine_layers={self.refine_layers}, "
                              f"layers={self.layers}")
@@ -139,16 +150,19 @@ class RunResult:
     def summary(self) -> dict:
         """Error statistics over the tracked frames (1..F-1), mm, and speed."""
         return summarise_frames(self.error_mm, self.seconds, self.activity, self.labels,
-                                int(round(self.config.smooth_s * self.fps)), self.model_names)
+                                int(round(self.config.smooth_s * self.fps)), self.model_names, fps=self.fps)
 
 
 #: a frame whose error exceeds this (mm) counts as lost
 LOST_MM = 150.0
 
 
-def summarise_frames(error_mm, seconds, activity, labels, margin: int, model_names) -> dict:
-    """The run summary: frames, mean/median/max error (mm), lost frames, frames/s,
-    and activity accuracy where it applies.  Frame 0 (the ground-truth start) is left out."""
+def summarise_frames(error_mm, seconds, activity, labels, margin: int, model_names,
+                     fps: float | None = None) -> dict:
+    """The run summary: frames, mean/median/max error (mm), lost frames (error > :data:`LOST_MM`),
+    frames/s, and where they apply activity accuracy (:func:`activity_accuracy`) and, given the
+    sequence ``fps``, the switch delay (:func:`switch_delay`, ``switch_delay_s``).
+    Frame 0 (the ground-truth start) is left out."""
     e = np.asarray(error_mm, float)[1:]
     sec = np.asarray(seconds, float)[1:]
     out = {
@@ -162,7 +176,44 @@ def summarise_frames(error_mm, seconds, activity, labels, margin: int, model_nam
     acc = activity_accuracy(list(activity), list(labels), margin, tuple(model_names))
     if acc is not None:
         out["activity_accuracy"] = acc
+    if fps:
+        delay = switch_delay(list(activity), list(labels), float(fps), tuple(model_names))
+        if delay is not None:
+            out["switch_delay_s"] = delay
     return out
+
+
+def switch_delay(activity: list, labels: list, fps: float, model_names: tuple) -> float | None:
+    """Mean time (s) from each change of label to the classifier's change to the new label.
+
+    For a change at frame ``k`` to label ``b``: the first frame ``j >= k`` whose
+    activity is ``b`` gives ``(j - k) / fps``; if the classifier already said
+    ``b`` at ``k - 1``, the delay is negative: back to the first frame of that
+    unbroken run of ``b`` (never past the previous label change).  A change the
+    classifier never follows counts as lasting to the end of the sequence.
+    None when there is no change of label, or fewer than two models, or no
+    model is named after the new labels.
+    """
+    if not labels or len(labels) != len(activity) or len(model_names) < 2:
+        return None
+    lab, act = np.asarray(labels), np.asarray(activity)
+    changes = np.flatnonzero(lab[1:] != lab[:-1]) + 1
+    delays, prev = [], 0
+    for k in changes:
+        b = lab[k]
+        if b not in model_names:
+            prev = k
+            continue
+        if act[k - 1] == b:
+            j = k - 1
+            while j - 1 >= max(prev, 1) and act[j - 1] == b:
+                j -= 1
+        else:
+            hits = np.flatnonzero(act[k:] == b)
+            j = k + int(hits[0]) if hits.size else len(act)
+        delays.append((j - k) / fps)
+        prev = k
+    return float(np.mean(delays)) if delays else None
 
 
 def activity_accuracy(activity: list, labels: list, margin: int,
@@ -170,10 +221,11 @@ def activity_accuracy(activity: list, labels: list, margin: int,
     """Share of frames whose activity matches the label, leaving out ``margin``
     frames either side of every change of label (and frame 0).
 
-    None when there are no labels or no model is named after any label
-    (plain APF has the single model ``"apf"``).
+    None when there are no labels, a single model (it is right by
+    construction; plain APF has the single model ``"apf"``), or no model is
+    named after any label.
     """
-    if not labels or len(labels) != len(activity) or not set(labels) & set(model_names):
+    if not labels or len(labels) != len(activity) or len(model_names) < 2 or not set(labels) & set(model_names):
         return None
     lab = np.asarray(labels)
     keep = np.ones(len(lab), bool)
@@ -194,22 +246,41 @@ def sequence_clips(sequence) -> list[str]:
     return [str(base / c["path"]) for c in scene.get("clips", [])]
 
 
+def sequence_reference_clips(sequence) -> list[str]:
+    """The scene's ``[subject] reference_clips`` (paths resolved against its scene file)."""
+    from pathlib import Path
+
+    scene = sequence.scene or {}
+    base = Path(scene.get("path") or ".").parent
+    refs = (scene.get("subject") or {}).get("reference_clips") or []
+    return [str(base / c) if "=" not in str(c) else f"{c.split('=', 1)[0]}={base / c.split('=', 1)[1]}"
+            for c in refs]
+
+
+def subject_mean_for(config: RunConfig, sequence, models, with_source: bool = False):
+    """The tracked subject's mean limb vector (22,) rad for ``config`` (``RunConfig.subject_mean``):
+    reference clips from the run (``subject_clips``), else from the scene (``[subject]
+    reference_clips``), else :func:`bpfsim.training.tracked_subject_mean`'s search."""
+    from bpfsim.training import tracked_subject_mean
+
+    refs = list(config.subject_clips) or sequence_reference_clips(sequence)
+    return tracked_subject_mean(models, sequence_clips(sequence), reference_clips=refs,
+                                mode=config.subject_mean, with_source=with_source)
+
+
 def _dynamics(config: RunConfig, sequence, training_P):
     if config.method == "apf":
         from tracker.dynamics import GaussianDynamics
 
         return GaussianDynamics(noise_covariance(training_P, config.noise_cov))
-    from bpfsim.training import tracked_subject_mean
     from tracker.activity import ActivityModels, HMMDynamics
 
     models = ActivityModels.load(config.models)
-    # The subject's mean limb vector comes from its *other* clips, never the tracked ones.
-    clips = sequence_clips(sequence)
-    if not clips:
-        raise ValueError(f"{sequence.path}: the sequence names no MoCap clips, so the subject's "
-                         "mean pose for the activity space cannot be found")
-    mean = tracked_subject_mean(models, clips)
-    hmm = HMMDynamics.from_models(models, subject_mean=mean, noise_cov=config.noise_cov)
+    # The subject's mean limb vector: from its reference clips or *other* clips, never the
+    # tracked ones; with no MoCap of the person, the training population's (bpfsim.training).
+    mean = subject_mean_for(config, sequence, models)
+    rate = 1.0 / (config.subject_adapt_s * float(sequence.fps)) if config.subject_mean == "adaptive" else None
+    hmm = HMMDynamics.from_models(models, subject_mean=mean, noise_cov=config.noise_cov, adapt_rate=rate)
     if config.method == "hybrid":
         from tracker.hybrid import HybridDynamics
 

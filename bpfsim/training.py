@@ -1,24 +1,28 @@
 """Training the activity models from MoCap clips (the bpfsim side of :mod:`tracker.activity`).
 
 :mod:`tracker.activity` learns from 31-D configurations and never reads
-files; this module turns clips into those configurations and knows the CMU
-clips bundled in ``scenes/cmu``:
+files; this module turns clips into those configurations, and picks clips
+by what the clip index (:mod:`bpfsim.clipindex`, ``scenes/cmu/index.toml``)
+says they are -- never by names written in code:
 
-* :func:`load_training_clip` -- read a clip, drop glitch frames at its start
-  (:func:`bpfsim.mocap.first_clean_frame`; CMU 16_15's first two frames are a
-  reset pose), resample to the training rate (60 Hz, as the paper tracks);
+* :func:`load_training_clip` -- read a clip as its index entry says (BVH
+  length unit, leading reset/T-pose frames skipped), drop any further glitch
+  frames at its start (:func:`bpfsim.mocap.first_clean_frame`), resample to
+  the training rate (60 Hz, as the paper tracks);
 * :func:`train_activity_models` -- clips per activity -> :class:`ActivityModels`
-  (shared PCA space, one HMM per activity, dispersion covariances);
-* :data:`CMU_ACTIVITIES` and :func:`default_training_set` -- which bundled clip
-  is which activity, and the default training set;
-* :func:`held_out_subject_mean` -- the *tracked* subject's mean limb vector from
-  its other clips (never the tracked clip itself);
+  (shared PCA space centred per subject on common reference activities, one
+  HMM per activity, dispersion covariances);
+* :func:`default_training_set` -- every indexed walk and jog clip of every
+  subject except the held-out (tracked) ones;
+* :func:`tracked_subject_mean` -- the *tracked* subject's mean limb vector:
+  from named reference clips, else the subject's other indexed clips (never
+  the tracked clip itself), else the training population's mean;
 * :func:`default_dispersion` -- the plain-APF covariance ``P`` (31, 31), cached
   on disk (below).
 
 Cache
 -----
-Estimating the default ``P`` reads and fits some forty clips (about 6 s), so
+Estimating the default ``P`` reads and fits some sixty clips (about 10 s), so
 the result is kept in the user's cache folder (:func:`default_cache_dir`:
 ``~/.cache/bpf``, or ``bpf`` in the platform's ``XDG_CACHE_HOME``) under a key
 that hashes the clip files' contents, the frame rate and the source of the
@@ -28,13 +32,26 @@ skipped silently.
 
 Default training set
 --------------------
-``walk``: subject 35's walks and subject 07's walks; ``jog``: subject 35's
-jogs only (as in the paper, the jogging model comes from a single subject).
-Subject 16 is the test subject and is never used for training.  Subject 09's
-runs are left out: running is a different activity from jogging (faster,
-longer flight phase), and 09 is probably the same performer as 35, so they
-would add no subject variety; train a third model with
-``--activity run=scenes/cmu/09_*.amc`` if wanted.
+Every clip the index lists as ``walk`` or ``jog``, of every subject except
+the held-out ones (:data:`TEST_SUBJECTS`, subject 16, unless told
+otherwise; an experiment holds out the subject it tracks).  With the bundled
+clips: walks of 35, 07, 12, 32, 06, 10 and 55, jogs of 35.  Runs (09, 16_55)
+are a different activity from jogging (faster, longer flight phase) and are
+left out; train a third model with ``--activity run=scenes/cmu/09_*.amc`` if
+wanted.  A motion file the index does not list is never used by default.
+
+Subject means
+-------------
+Every subject is centred on the same reference activities
+(:attr:`tracker.activity.ActivitySpace.reference_`; walking, for the
+bundled clips, as every subject walks), so subjects with different
+activity mixes are centred alike.  The tracked subject's mean
+(:func:`tracked_subject_mean`, mode ``"auto"``) comes from, in order: the
+reference clips named for it (a scene's ``[subject] reference_clips``, an
+experiment's, ``bpfsim track --subject-clips``); its other clips in the
+index; the training population's mean
+(:meth:`~tracker.activity.ActivitySpace.population_mean`) when there is no
+MoCap of the person at all.
 """
 
 from __future__ import annotations
@@ -52,15 +69,20 @@ from tracker.activity import ActivityModels, fit_activity_models
 
 __all__ = [
     "TRAIN_FPS",
-    "CMU_ACTIVITIES",
     "TEST_SUBJECTS",
     "DEFAULT_SCENES",
+    "TRAIN_ACTIVITIES",
+    "SUBJECT_MEAN_MODES",
     "load_training_clip",
     "clip_name",
+    "clip_activity",
+    "clip_subject",
     "expand_clip_patterns",
+    "load_index",
     "default_training_set",
     "train_activity_models",
     "subject_clips",
+    "reference_mean",
     "held_out_subject_mean",
     "tracked_subject_mean",
     "default_dispersion",
@@ -69,17 +91,14 @@ __all__ = [
 #: training and tracking frame rate, Hz
 TRAIN_FPS = 60.0
 
-#: activity of each bundled CMU clip (names are file stems in scenes/cmu)
-CMU_ACTIVITIES = {
-    "walk": tuple([f"35_{i:02d}" for i in range(1, 17)] + [f"35_{i:02d}" for i in range(28, 35)]
-                  + [f"07_{i:02d}" for i in range(1, 12)]
-                  + ["16_15", "16_16", "16_21", "16_22", "16_31", "16_32"]),
-    "jog": tuple([f"35_{i:02d}" for i in range(17, 27)] + ["16_35", "16_36", "16_45", "16_46", "16_56"]),
-    "run": tuple([f"09_{i:02d}" for i in range(1, 10)] + ["09_11"]),
-}
-
-#: subjects held out for testing; never in the default training set
+#: subjects held out for testing by default; never in the default training set
 TEST_SUBJECTS = ("16",)
+
+#: activities of the default training set
+TRAIN_ACTIVITIES = ("walk", "jog")
+
+#: where the tracked subject's mean comes from (:func:`tracked_subject_mean`)
+SUBJECT_MEAN_MODES = ("auto", "clips", "population", "adaptive")
 
 #: the bundled CMU clips
 DEFAULT_SCENES = Path(__file__).resolve().parents[1] / "scenes" / "cmu"
@@ -94,16 +113,50 @@ def _subject_of(name: str) -> str:
     return name.split("_")[0]
 
 
+def load_index(scenes_dir=DEFAULT_SCENES):
+    """The clip index of ``scenes_dir`` (:func:`bpfsim.clipindex.index_for`).
+
+    Raises
+    ------
+    FileNotFoundError
+        The folder has no ``index.toml``.
+    """
+    from bpfsim.clipindex import INDEX_NAME, index_for
+
+    idx = index_for(scenes_dir)
+    if idx is None:
+        raise FileNotFoundError(f"{Path(scenes_dir) / INDEX_NAME}: no clip index (it says which clip is which "
+                                "subject and activity; see bpfsim/clipindex.py)")
+    return idx
+
+
+def clip_activity(path) -> str | None:
+    """The activity the clip index beside ``path`` gives it (None: not listed)."""
+    from bpfsim.clipindex import entry_for
+
+    e = entry_for(path)
+    return None if e is None else e.activity
+
+
+def clip_subject(path) -> str:
+    """The clip's subject: from its index entry, else the CMU-style file name (``16_15`` -> ``16``)."""
+    from bpfsim.clipindex import entry_for
+
+    e = entry_for(path)
+    return e.subject if e is not None else _subject_of(clip_name(path))
+
+
 def load_training_clip(path, fps: float = TRAIN_FPS):
-    """Read a clip (AMC/BVH), drop glitch frames at its start, resample to ``fps``.
+    """Read a clip (AMC/BVH) as its index entry says, drop glitch frames at its start, resample to ``fps``.
 
     Returns
     -------
     bpfsim.mocap.Clip
     """
-    from bpfsim.mocap import first_clean_frame, load_clip
+    from bpfsim.clipindex import load_indexed_clip
+    from bpfsim.mocap import first_clean_frame
 
-    clip = load_clip(path)
+    clip = load_indexed_clip(path)
     first = first_clean_frame(clip)
     if first:
         clip = clip.slice(first, clip.n_frames)
@@ -129,29 +182,35 @@ def expand_clip_patterns(patterns) -> list[Path]:
     return unique
 
 
-def default_training_set(scenes_dir=DEFAULT_SCENES) -> dict[str, list[Path]]:
-    """The default clips per activity (see module docs): walk = 35 + 07 walks, jog = 35 jogs.
+def default_training_set(scenes_dir=DEFAULT_SCENES, exclude_subjects=TEST_SUBJECTS,
+                         activities=TRAIN_ACTIVITIES) -> dict[str, list[Path]]:
+    """Every indexed clip of ``activities``, of every subject but ``exclude_subjects`` (see module docs).
 
-    Raises ``FileNotFoundError`` naming any missing clip.
+    Only clips the index lists are used.  Activities with no clip left are
+    dropped (holding out the only jogger leaves a walking model alone).
+
+    Raises
+    ------
+    FileNotFoundError
+        No index, or an indexed file is missing.
+    ValueError
+        No clip at all is left.
     """
-    d = Path(scenes_dir)
-    sets = {
-        "walk": [n for n in CMU_ACTIVITIES["walk"] if _subject_of(n) in ("35", "07")],
-        "jog": [n for n in CMU_ACTIVITIES["jog"] if _subject_of(n) == "35"],
-    }
+    idx = load_index(scenes_dir)
     out = {}
-    for act, names in sets.items():
-        paths = [d / f"{n}.amc" for n in names]
-        missing = [str(p) for p in paths if not p.is_file()]
-        if missing:
-            raise FileNotFoundError(f"default training set: missing {', '.join(missing)}")
-        out[act] = paths
+    for act in activities:
+        paths = [e.path for e in idx.select(activities=(act,), exclude_subjects=exclude_subjects)]
+        if paths:
+            out[act] = paths
+    if not out:
+        raise ValueError(f"{idx.path}: no {'/'.join(activities)} clips left once subjects "
+                         f"{list(exclude_subjects)} are held out")
     return out
 
 
 def train_activity_models(clips_by_activity: dict, eta: int = 4, n_states: int = 30, *, random_state,
                           fps: float = TRAIN_FPS, min_covar: float = 1e-4, n_iter: int = 2000, tol: float = 1e-2,
-                          exclude_subjects=TEST_SUBJECTS,
+                          exclude_subjects=TEST_SUBJECTS, reference=None,
                           callback: Callable[[str, int, float], None] | None = None) -> ActivityModels:
     """Fit configurations to every clip and train the activity models.
 
@@ -170,6 +229,9 @@ def train_activity_models(clips_by_activity: dict, eta: int = 4, n_states: int =
     exclude_subjects : sequence of str
         Subjects that must not be trained on (the test subjects); a clip of
         one raises ``ValueError``.
+    reference : sequence of str, optional
+        Activities every subject is centred on (default: those every
+        training subject has; :meth:`tracker.activity.ActivitySpace.fit`).
     callback : callable, optional
         ``callback(activity, iteration, loglik)`` after each Baum-Welch iteration.
 
@@ -196,57 +258,167 @@ def train_activity_models(clips_by_activity: dict, eta: int = 4, n_states: int =
             names[act].append(name)
     return fit_activity_models(configs, subjects, random_state=random_state, eta=eta, n_states=n_states,
                                min_covar=min_covar, n_iter=n_iter, tol=tol, fps=fps, clip_names=names,
-                               callback=callback)
+                               reference=reference, callback=callback)
 
 
-def subject_clips(subject: str, scenes_dir=DEFAULT_SCENES, activities=("walk", "jog"),
+def subject_clips(subject: str, scenes_dir=DEFAULT_SCENES, activities=TRAIN_ACTIVITIES,
                   exclude=()) -> list[Path]:
-    """Bundled clips of ``subject`` for ``activities`` (:data:`CMU_ACTIVITIES`), minus ``exclude`` names."""
-    d = Path(scenes_dir)
+    """Indexed clips of ``subject`` for ``activities``, minus the clips named in ``exclude``."""
     excl = {clip_name(e) for e in exclude}
-    names = [n for a in activities for n in CMU_ACTIVITIES[a] if _subject_of(n) == str(subject) and n not in excl]
-    return [d / f"{n}.amc" for n in names if (d / f"{n}.amc").is_file()]
+    return [e.path for e in load_index(scenes_dir).select(activities=tuple(activities), subjects=(str(subject),))
+            if e.name not in excl]
 
 
-def held_out_subject_mean(space, tracked_clips, scenes_dir=DEFAULT_SCENES, activities=("walk", "jog"),
-                          fps: float = TRAIN_FPS) -> np.ndarray:
-    """The tracked subject's mean limb vector (22,) rad from its *other* clips.
+def _parse_reference(ref) -> tuple[Path, str | None]:
+    """``"walk=path"`` or ``("path", "walk")`` or a path -> (path, activity or None)."""
+    if isinstance(ref, (tuple, list)):
+        return Path(ref[0]), ref[1]
+    ref = str(ref)
+    if "=" in ref and not Path(ref).exists():
+        act, p = ref.split("=", 1)
+        return Path(p), act.strip()
+    return Path(ref), None
 
-    For tracked clip 16_15: the mean over subject 16's other walking and
-    jogging clips (16_16, 16_21, ..., 16_56), never 16_15 itself; for a
-    spliced sequence (16_15 + 16_35 + 16_36) every clip in it is left out.
+
+def reference_mean(space, clips, fps: float = TRAIN_FPS) -> np.ndarray:
+    """A subject's mean limb vector (22,) rad from its reference clips, centred like the training subjects.
 
     Parameters
     ----------
     space : tracker.activity.ActivitySpace
-        Trained space (its angle branch is used).
-    tracked_clips : str, path, or a list of them
-        Names or paths of the clips being tracked, e.g. ``"16_15"``.
+    clips : list
+        Paths (whose activity the clip index gives), ``"ACTIVITY=PATH"``
+        strings or ``(path, activity)`` pairs.  They must include clips of
+        every reference activity of the space (``space.reference_``).
+
+    Raises
+    ------
+    ValueError
+        A clip whose activity is unknown, or no clip of a reference activity.
     """
     from bpfsim.bodyfit import clip_configurations
 
+    configs, acts = [], []
+    for ref in clips:
+        path, act = _parse_reference(ref)
+        if not path.is_file():
+            raise FileNotFoundError(f"reference clip {path}: no such file")
+        act = act or clip_activity(path)
+        if act is None:
+            raise ValueError(f"reference clip {path}: not in its folder's clip index, so its activity is "
+                             "unknown; name it as ACTIVITY=PATH (e.g. walk=my_walk.bvh)")
+        configs.append(clip_configurations(load_training_clip(path, fps)))
+        acts.append(act)
+    if tuple(space.reference_) == ("all",):      # a space saved before reference activities: pool frames
+        acts = ["all"] * len(acts)
+    return space.subject_mean(configs, acts)
+
+
+def held_out_subject_mean(space, tracked_clips, scenes_dir=DEFAULT_SCENES, activities=None,
+                          fps: float = TRAIN_FPS) -> np.ndarray:
+    """The tracked subject's mean limb vector (22,) rad from its *other* indexed clips.
+
+    For tracked clip 16_15: the average over the space's reference
+    activities (walking) of subject 16's other clips (16_16, 16_21, ...),
+    never 16_15 itself; for a spliced sequence (16_15 + 16_35 + 16_36) every
+    clip in it is left out.
+
+    Parameters
+    ----------
+    space : tracker.activity.ActivitySpace
+        Trained space (its angle branch and reference activities are used).
+    tracked_clips : str, path, or a list of them
+        Names or paths of the clips being tracked, e.g. ``"16_15"``.
+    activities : sequence of str, optional
+        Activities of the clips to use (default the space's reference activities).
+
+    Raises
+    ------
+    FileNotFoundError
+        The subject has no other indexed clips of those activities.
+    """
+    names, subject = _tracked_subject(tracked_clips)
+    if activities is None:
+        activities = space.reference_ if tuple(space.reference_) != ("all",) else TRAIN_ACTIVITIES
+    paths = subject_clips(subject, scenes_dir, activities, exclude=names)
+    if not paths:
+        raise FileNotFoundError(f"no other {'/'.join(activities)} clips of subject {subject} in the index of "
+                                f"{scenes_dir} to take its mean from (tracked clips {names})")
+    return reference_mean(space, paths, fps)
+
+
+def _tracked_subject(tracked_clips) -> tuple[list[str], str]:
     if isinstance(tracked_clips, (str, Path)):
         tracked_clips = [tracked_clips]
     names = [clip_name(c) for c in tracked_clips]
-    subjects = {_subject_of(n) for n in names}
+    subjects = {clip_subject(c) if Path(str(c)).suffix else _subject_of(clip_name(c)) for c in tracked_clips}
     if len(subjects) != 1:
         raise ValueError(f"tracked clips {names} are not all of one subject")
-    subject = subjects.pop()
-    paths = subject_clips(subject, scenes_dir, activities, exclude=names)
-    if not paths:
-        raise FileNotFoundError(f"no other {'/'.join(activities)} clips of subject {subject} in {scenes_dir} "
-                                f"to take its mean from (tracked clips {names})")
-    return space.subject_mean([clip_configurations(load_training_clip(p, fps)) for p in paths])
+    return names, subjects.pop()
 
 
-def tracked_subject_mean(models, tracked_clips, scenes_dir=DEFAULT_SCENES) -> np.ndarray:
-    """:func:`held_out_subject_mean` over the activities ``models`` were trained on.
+def tracked_subject_mean(models, tracked_clips=(), scenes_dir=None, reference_clips=(), mode: str = "auto",
+                         with_source: bool = False):
+    """The tracked subject's mean limb vector (22,) rad, taken like the training subjects' means.
 
-    The tracked subject's mean must be taken like the training subjects' means
-    were: over the same activities (walking-only models: walking clips only).
+    Parameters
+    ----------
+    models : tracker.activity.ActivityModels
+    tracked_clips : list of str or path
+        The clips of the sequence being tracked (never used for the mean).
+    scenes_dir : path, optional
+        Folder whose index is searched for the subject's other clips
+        (default: the tracked clips' folder).
+    reference_clips : list
+        Clips of the tracked subject named for its mean (see :func:`reference_mean`).
+    mode : {"auto", "clips", "population", "adaptive"}
+        ``"clips"``: from ``reference_clips``, else the subject's other
+        indexed clips (an error if neither exists); ``"population"`` and
+        ``"adaptive"``: the training population's mean (adapted online by the
+        tracker for ``"adaptive"``); ``"auto"``: ``"clips"`` where there are
+        clips, else the population's mean.
+    with_source : bool
+        Also return a short description of where the mean came from.
+
+    Returns
+    -------
+    (22,) ndarray, or ``(mean, source)`` with ``with_source``.
     """
-    acts = tuple(a for a in models.names if a in CMU_ACTIVITIES) or ("walk", "jog")
-    return held_out_subject_mean(models.space, tracked_clips, scenes_dir, activities=acts)
+    if mode not in SUBJECT_MEAN_MODES:
+        raise ValueError(f"subject mean mode must be one of {list(SUBJECT_MEAN_MODES)}, got {mode!r}")
+    space = models.space
+
+    def done(mean, source):
+        return (mean, source) if with_source else mean
+
+    if mode in ("population", "adaptive"):
+        return done(space.population_mean(), f"population mean of {len(space.subject_means_)} subjects "
+                                             f"({', '.join(space.subject_means_)})")
+    if reference_clips:
+        return done(reference_mean(space, list(reference_clips)),
+                    "reference clips " + ", ".join(clip_name(_parse_reference(r)[0]) for r in reference_clips))
+    tracked = list(tracked_clips) if not isinstance(tracked_clips, (str, Path)) else [tracked_clips]
+    err = None
+    if tracked:
+        d = scenes_dir if scenes_dir is not None else (Path(str(tracked[0])).parent if Path(str(tracked[0])).suffix
+                                                       else DEFAULT_SCENES)
+        try:
+            names, subject = _tracked_subject(tracked)
+            paths = subject_clips(subject, d, space.reference_ if tuple(space.reference_) != ("all",)
+                                  else TRAIN_ACTIVITIES, exclude=names)
+            if paths:
+                return done(reference_mean(space, paths), f"subject {subject}'s other clips "
+                                                          + ", ".join(clip_name(p) for p in paths))
+            err = f"no other clips of subject {subject} in the index of {d}"
+        except FileNotFoundError as exc:
+            err = str(exc)
+    else:
+        err = "the sequence names no MoCap clips"
+    if mode == "clips":
+        raise FileNotFoundError(f"no reference clips for the tracked subject's mean: {err}; name some "
+                                "([subject] reference_clips, --subject-clips) or use the population mean")
+    return done(space.population_mean(), f"population mean of {len(space.subject_means_)} subjects "
+                                         f"({', '.join(space.subject_means_)}); {err}")
 
 
 def default_dispersion(models_dir=None, scenes_dir=DEFAULT_SCENES, fps: float = TRAIN_FPS,
@@ -264,7 +436,7 @@ def default_dispersion(models_dir=None, scenes_dir=DEFAULT_SCENES, fps: float = 
     from tracker.dynamics import estimate_P
 
     paths = [Path(p) for ps in default_training_set(scenes_dir).values() for p in ps]
-    return cached_array("default-P", paths, f"fps={float(fps)!r}",
+    return cached_array("default-P", paths + [Path(scenes_dir) / "index.toml"], f"fps={float(fps)!r}",
                         lambda: estimate_P([clip_configurations(load_training_clip(p, fps)) for p in paths]),
                         cache=cache)
 
@@ -283,6 +455,7 @@ def cached_array(name: str, inputs, settings: str, compute: Callable[[], np.ndar
     without the cache.
     """
     import bpfsim.bodyfit
+    import bpfsim.clipindex
     import bpfsim.mocap
     import tracker.dynamics
 
@@ -293,7 +466,8 @@ def cached_array(name: str, inputs, settings: str, compute: Callable[[], np.ndar
     except (RuntimeError, KeyError):       # no home folder to find: no cache
         return compute()
     h = hashlib.sha256(settings.encode())
-    code = [Path(__file__), Path(tracker.dynamics.__file__), Path(bpfsim.bodyfit.__file__)]
+    code = [Path(__file__), Path(tracker.dynamics.__file__), Path(bpfsim.bodyfit.__file__),
+            Path(bpfsim.clipindex.__file__)]
     code += sorted(Path(bpfsim.mocap.__file__).parent.glob("*.py"))
     for p in list(code) + list(inputs):
         h.update(Path(p).name.encode())

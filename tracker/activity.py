@@ -87,13 +87,22 @@ particle filtering".  Three layers, each usable on its own:
 
 Subject means
 -------------
-Features always depend on *whose* mean limb vector is subtracted.  Training
-subjects use their mean over all their training frames (all activities).  A
-tracked subject's mean must come from that subject's **other** clips, never
-from the clip being tracked: e.g. for CMU subject 16 tracking 16_15, the mean
-over 16's other walking and jogging clips
-(:meth:`ActivitySpace.subject_mean`; ``bpfsim.training.held_out_subject_mean``
-does the bookkeeping).
+Features always depend on *whose* mean limb vector is subtracted, and every
+subject must be centred on the same reference, or the HMMs learn clusters
+shifted by the subjects' activity mixes (a subject that jogs 14 % of its
+frames would be centred on a pose part-way to jogging, one that only walks
+on its walking pose).  So a subject's mean is the average of its
+per-activity means over the **reference activities**
+(:attr:`ActivitySpace.reference_`): by default the activities every
+training subject has clips of -- walking, for the bundled CMU clips, so
+each subject is centred on its walking mean.  A tracked subject's mean is
+taken the same way, from that subject's **other** clips, never from the clip
+being tracked (:meth:`ActivitySpace.subject_mean`;
+``bpfsim.training.tracked_subject_mean`` does the bookkeeping).  With no
+MoCap of the tracked person at all, :meth:`ActivitySpace.population_mean`
+(the average of the training subjects' means) stands in, and
+:class:`HMMDynamics` can adapt it online from its own estimates
+(``adapt_s``).
 
 Units: angles rad, translations m, ``f`` in rad (PCA is a rotation of the
 limb-angle space).  Randomness: ``numpy.random.Generator`` objects passed in;
@@ -177,8 +186,14 @@ class ActivitySpace:
     centre_ : (22,) ndarray, rad
         Circular mean of the training limb angles; :meth:`wrap` maps angles
         to within pi of it.
+    reference_ : tuple of str
+        The activities every subject is centred on.
+    activity_offsets_ : dict of str -> (22,) ndarray, rad
+        Mean subject-centred limb vector of each activity's training frames:
+        what a subject's limbs average to in that activity, minus its mean.
     subject_means_ : dict of str -> (22,) ndarray, rad
-        Each training subject's mean (wrapped) limb vector.
+        Each training subject's mean (wrapped) limb vector: the average of
+        its per-activity means over :attr:`reference_`.
     mean_ : (22,) ndarray, rad
         Mean of the subject-centred training data (near zero).
     components_ : (eta, 22) ndarray
@@ -193,7 +208,7 @@ class ActivitySpace:
         self.eta = eta
 
     # -- fitting
-    def fit(self, configs_by_clip, subjects) -> "ActivitySpace":
+    def fit(self, configs_by_clip, subjects, activities=None, reference=None) -> "ActivitySpace":
         """Fit the space to training configurations.
 
         Parameters
@@ -201,12 +216,24 @@ class ActivitySpace:
         configs_by_clip : list of (F_k, 31) ndarray
             Configurations of every training clip (all activities), rad / m.
         subjects : list of str
-            Subject of each clip, same length.  A subject's mean is taken over
-            all of that subject's frames.
+            Subject of each clip, same length.
+        activities : list of str, optional
+            Activity of each clip, same length (None: one activity for all).
+        reference : sequence of str, optional
+            The reference activities every subject is centred on (see
+            "Subject means" in the module docs): a subject's mean is the
+            average of its per-activity means over these.  Default: the
+            activities that every training subject has clips of.
 
         Returns
         -------
         self
+
+        Raises
+        ------
+        ValueError
+            A subject with no clip of a reference activity, or no activity
+            shared by every subject.
         """
         eta = self.eta
         if not isinstance(eta, (int, np.integer)) or not 1 <= eta <= N_LIMB:
@@ -216,6 +243,23 @@ class ActivitySpace:
         if len(configs) == 0 or len(configs) != len(subjects):
             raise ValueError(f"need one subject per clip and at least one clip; got {len(configs)} clips, "
                              f"{len(subjects)} subjects")
+        activities = ["all"] * len(configs) if activities is None else [str(a) for a in activities]
+        if len(activities) != len(configs):
+            raise ValueError(f"need one activity per clip; got {len(configs)} clips, {len(activities)} activities")
+        has = {s: {a for a, t in zip(activities, subjects) if t == s} for s in dict.fromkeys(subjects)}
+        if reference is None:
+            reference = [a for a in dict.fromkeys(activities) if all(a in h for h in has.values())]
+            if not reference:
+                raise ValueError("no activity is shared by every training subject, so the subjects cannot be "
+                                 f"centred alike; activities per subject: "
+                                 f"{ {s: sorted(h) for s, h in has.items()} }")
+        reference = tuple(str(a) for a in reference)
+        for s, h in has.items():
+            missing = [a for a in reference if a not in h]
+            if missing:
+                raise ValueError(f"training subject {s} has no {'/'.join(missing)} clip to be centred on "
+                                 f"(reference activities {list(reference)})")
+        self.reference_ = reference
         limbs = [c[:, LIMB_INDEX] for c in configs]
         allL = np.concatenate(limbs)
         if allL.shape[0] <= eta:
@@ -224,8 +268,12 @@ class ActivitySpace:
         wrapped = [self.wrap(L) for L in limbs]
         self.subject_means_ = {}
         for s in dict.fromkeys(subjects):
-            self.subject_means_[s] = np.concatenate([w for w, t in zip(wrapped, subjects) if t == s]).mean(0)
-        X = np.concatenate([w - self.subject_means_[s] for w, s in zip(wrapped, subjects)])
+            mine = [(w, a) for w, t, a in zip(wrapped, subjects, activities) if t == s]
+            self.subject_means_[s] = self._reference_mean([w for w, _ in mine], [a for _, a in mine])
+        centred = [w - self.subject_means_[s] for w, s in zip(wrapped, subjects)]
+        self.activity_offsets_ = {a: np.concatenate([c for c, b in zip(centred, activities) if b == a]).mean(0)
+                                  for a in dict.fromkeys(activities)}
+        X = np.concatenate(centred)
         pca = PCA(n_components=int(eta), svd_solver="full").fit(X)
         self.mean_ = pca.mean_.copy()
         self.components_ = pca.components_.copy()
@@ -251,14 +299,33 @@ class ActivitySpace:
         L = np.asarray(limbs, dtype=float)
         return (L - self.centre_ + np.pi) % (2.0 * np.pi) - np.pi + self.centre_
 
-    def subject_mean(self, configs) -> np.ndarray:
+    def _reference_mean(self, wrapped, activities) -> np.ndarray:
+        """Average over :attr:`reference_` of the per-activity means of wrapped limb arrays."""
+        per = []
+        for a in self.reference_:
+            frames = [w for w, b in zip(wrapped, activities) if b == a]
+            if not frames or sum(len(f) for f in frames) == 0:
+                raise ValueError(f"no {a!r} frames to take the subject mean from (the space is centred on "
+                                 f"the reference activities {list(self.reference_)}; got {sorted(set(activities))})")
+            per.append(np.concatenate(frames).mean(0))
+        return np.mean(per, axis=0)
+
+    def subject_mean(self, configs, activities=None) -> np.ndarray:
         """Mean limb vector (22,) rad of a subject from its clips' configurations.
+
+        Taken as the training subjects' means were: the average over the
+        reference activities (:attr:`reference_`) of the subject's mean in
+        each.
 
         Parameters
         ----------
         configs : list of (F_k, 31) ndarray
             The subject's clips (for a tracked subject: its *other* clips,
-            never the tracked one).  Frames are pooled.
+            never the tracked one).
+        activities : list of str, optional
+            Activity of each clip; clips of other activities are ignored.
+            None: every clip is taken to be of the (single) reference
+            activity, and frames are pooled.
         """
         self._check_fitted()
         if isinstance(configs, np.ndarray):
@@ -266,7 +333,22 @@ class ActivitySpace:
         cs = [_as_2d(c, N_DOF, f"configs[{k}]") for k, c in enumerate(configs)]
         if not cs or sum(len(c) for c in cs) == 0:
             raise ValueError("subject_mean needs at least one frame")
-        return self.wrap(np.concatenate([c[:, LIMB_INDEX] for c in cs])).mean(0)
+        wrapped = [self.wrap(c[:, LIMB_INDEX]) for c in cs]
+        if activities is None:
+            if len(self.reference_) > 1:
+                raise ValueError(f"the space is centred on {list(self.reference_)}: say which activity each "
+                                 "clip is (activities=...)")
+            activities = [self.reference_[0]] * len(cs)
+        if len(activities) != len(cs):
+            raise ValueError(f"need one activity per clip; got {len(cs)} clips, {len(activities)} activities")
+        return self._reference_mean(wrapped, [str(a) for a in activities])
+
+    def population_mean(self) -> np.ndarray:
+        """Mean limb vector (22,) rad of the training population: the average of the training
+        subjects' means (each over the reference activities).  The stand-in for a tracked
+        subject of whom no MoCap exists."""
+        self._check_fitted()
+        return np.mean([m for m in self.subject_means_.values()], axis=0)
 
     def transform(self, limbs, subject_mean) -> np.ndarray:
         """Limb angles ``(N, 22)`` rad -> features ``f`` ``(N, eta)`` rad."""
@@ -306,6 +388,9 @@ class ActivitySpace:
             explained_variance_ratio=self.explained_variance_ratio_, n_frames=np.int64(self.n_frames_),
             subject_names=np.array(names, dtype=str),
             subject_means=np.array([self.subject_means_[n] for n in names]).reshape(len(names), N_LIMB),
+            reference=np.array(list(self.reference_), dtype=str),
+            offset_names=np.array(list(self.activity_offsets_), dtype=str),
+            offsets=np.array(list(self.activity_offsets_.values())).reshape(len(self.activity_offsets_), N_LIMB),
         )
 
     @classmethod
@@ -320,6 +405,10 @@ class ActivitySpace:
             space.explained_variance_ratio_ = d["explained_variance_ratio"].copy()
             space.n_frames_ = int(d["n_frames"])
             space.subject_means_ = {str(n): m.copy() for n, m in zip(d["subject_names"], d["subject_means"])}
+            # spaces saved before centring on reference activities pooled all frames: "all"
+            space.reference_ = tuple(str(a) for a in d["reference"]) if "reference" in d.files else ("all",)
+            space.activity_offsets_ = ({str(n): o.copy() for n, o in zip(d["offset_names"], d["offsets"])}
+                                       if "offsets" in d.files else {})
         if space.components_.shape != (space.eta, N_LIMB):
             raise ValueError(f"{path}: components has shape {space.components_.shape}, "
                              f"expected ({space.eta}, {N_LIMB})")
@@ -718,7 +807,7 @@ class ActivityModels:
 
 def fit_activity_models(configs_by_activity: dict, subjects_by_activity: dict, *, random_state, eta: int = 4,
                         n_states: int = 30, min_covar: float = 1e-4, n_iter: int = 2000, tol: float = 1e-2,
-                        fps: float = 60.0, clip_names: dict | None = None,
+                        fps: float = 60.0, clip_names: dict | None = None, reference=None,
                         callback: Callable[[str, int, float], None] | None = None) -> ActivityModels:
     """Train the shared space, one HMM per activity and both dispersion covariances.
 
@@ -738,6 +827,9 @@ def fit_activity_models(configs_by_activity: dict, subjects_by_activity: dict, *
         Frame rate of the configurations, Hz (recorded; P is per frame at it).
     clip_names : dict of str -> list of str, optional
         Clip names for the manifest.
+    reference : sequence of str, optional
+        Activities the subjects are centred on (:meth:`ActivitySpace.fit`;
+        default: those every subject has).
     callback : callable, optional
         ``callback(activity, iteration, loglik)`` after every Baum-Welch iteration.
 
@@ -750,14 +842,15 @@ def fit_activity_models(configs_by_activity: dict, subjects_by_activity: dict, *
     if set(configs_by_activity) != set(subjects_by_activity):
         raise ValueError(f"activities differ: configs {sorted(configs_by_activity)}, "
                          f"subjects {sorted(subjects_by_activity)}")
-    all_configs, all_subjects = [], []
+    all_configs, all_subjects, all_acts = [], [], []
     for a, cs in configs_by_activity.items():
         ss = subjects_by_activity[a]
         if len(cs) == 0 or len(cs) != len(ss):
             raise ValueError(f"activity {a!r}: {len(cs)} clips and {len(ss)} subjects")
         all_configs += list(cs)
         all_subjects += list(ss)
-    space = ActivitySpace(eta=eta).fit(all_configs, all_subjects)
+        all_acts += [a] * len(cs)
+    space = ActivitySpace(eta=eta).fit(all_configs, all_subjects, all_acts, reference=reference)
     seeds = np.random.SeedSequence(_seed_from(random_state)).generate_state(len(configs_by_activity))
     hmms = {}
     for (a, cs), seed in zip(configs_by_activity.items(), seeds):
@@ -828,13 +921,39 @@ class HMMDynamics:
         (never the tracked clip); see "Subject means" in the module docs.
     noise_cov : {"full", "diagonal"}
         Structure of the omega' covariances (:func:`tracker.dynamics.noise_covariance`).
+    adapt_rate : float, optional
+        Online adaptation of ``subject_mean`` from the filter's own estimates,
+        per frame, in (0, 1] (None: the mean is fixed).  After every frame
+        (:meth:`end_frame`) the mean moves by ``adapt_rate`` times the
+        estimate's limb angles minus what the current mean predicts for the
+        activity most particles belong to: ``subject_mean + offset_m``,
+        ``offset_m`` that activity's mean offset in training
+        (:attr:`ActivitySpace.activity_offsets_`; zero for the reference
+        activity).  An exponential moving average with a time constant of
+        ``1 / adapt_rate`` frames; when the mean is right, the residual
+        averages to zero over a gait cycle.  Estimates confined to the
+        activity space only move the mean within the space's span (which
+        re-centres the HMMs' features); full-space estimates (the hybrid
+        method) move it everywhere.
+
+    Attributes
+    ----------
+    subject_mean : (22,) ndarray, rad
+        The mean in use (changes with ``adapt_rate``).
     """
 
-    def __init__(self, models: ActivityModels, subject_mean, noise_cov: str = "full"):
+    def __init__(self, models: ActivityModels, subject_mean, noise_cov: str = "full",
+                 adapt_rate: float | None = None):
         self.models = models
         self.space = models.space
         self.model_names = models.names
-        self.subject_mean = _as_vector(subject_mean, N_LIMB, "subject_mean")
+        self.subject_mean = _as_vector(subject_mean, N_LIMB, "subject_mean").copy()
+        if adapt_rate is not None and not (np.isfinite(adapt_rate) and 0.0 < adapt_rate <= 1.0):
+            raise ValueError(f"adapt_rate must be in (0, 1] or None, got {adapt_rate!r}")
+        self.adapt_rate = None if adapt_rate is None else float(adapt_rate)
+        self._last_labels = None
+        offsets = getattr(self.space, "activity_offsets_", {})
+        self._offsets = np.array([offsets.get(n, np.zeros(N_LIMB)) for n in self.model_names])   # (M, 22)
         self.P = noise_covariance(np.stack([models.omega_covariance(n) for n in self.model_names]),
                                   noise_cov)                                          # (M, 9, 9)
         self._P_chol = np.linalg.cholesky(0.5 * (self.P + np.swapaxes(self.P, 1, 2)))
@@ -850,9 +969,10 @@ class HMMDynamics:
         self._history = None
 
     @classmethod
-    def from_models(cls, models: ActivityModels, subject_mean, noise_cov: str = "full") -> "HMMDynamics":
-        """Same as ``HMMDynamics(models, subject_mean, noise_cov)``."""
-        return cls(models, subject_mean, noise_cov)
+    def from_models(cls, models: ActivityModels, subject_mean, noise_cov: str = "full",
+                    adapt_rate: float | None = None) -> "HMMDynamics":
+        """Same as ``HMMDynamics(models, subject_mean, noise_cov, adapt_rate)``."""
+        return cls(models, subject_mean, noise_cov, adapt_rate)
 
     @property
     def eta(self) -> int:
@@ -871,6 +991,10 @@ class HMMDynamics:
             self._history = [e.copy(), e.copy()]
         else:
             self._history = [self._history[-1], e.copy()]
+        if self.adapt_rate is not None and self._last_labels is not None and self._last_labels.size:
+            m = int(np.argmax(np.bincount(self._last_labels, minlength=len(self.model_names))))
+            residual = self.space.wrap(e[LIMB_INDEX][None])[0] - (self.subject_mean + self._offsets[m])
+            self.subject_mean = self.subject_mean + self.adapt_rate * residual
 
     def initial(self, x0, n: int, rng: np.random.Generator):
         """All ``n`` particles at ``x0`` (31,) with uniformly random model labels; also resets.
@@ -932,6 +1056,7 @@ class HMMDynamics:
         # each particle's omega' noise comes from the model it now belongs to
         noise = np.einsum("nij,nj->ni", self._P_chol[labels_new], rng.standard_normal((n, N_OMEGA)))
         omega_new = omega + math.sqrt(scale) * noise
+        self._last_labels = np.asarray(labels_new)
         return self.space.from_features(np.concatenate([omega_new, f_new], axis=1), self.subject_mean), labels_new
 
     def _predict(self, f: np.ndarray, rng: np.random.Generator):

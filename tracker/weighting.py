@@ -35,9 +35,13 @@ With ``p`` the value looked up at the nearest pixel, camera c contributes::
     sil_c  = mean over silhouette samples of (1 - S(p))^2
 
 and the weight is ``w = exp(-sum_c (edge_c + sil_c))``, i.e.
-``loglik = -sum_c (edge_c + sil_c)``.  Samples that fall outside an image,
-or behind a camera, are skipped (left out of the means); a camera that sees
-no sample of the body contributes 0.
+``loglik = -sum_c (edge_c + sil_c)``.  A sample that falls outside an
+image, behind a camera or past its lens fold costs :data:`OUT_OF_VIEW_COST`
+(1, the cost of background with no edge) and stays in the means: a camera
+that sees none of the body contributes the worst score, 2, so a body
+outside every view scores worst, not best.  (Skipping such samples, as this
+module once did, made a camera that sees nothing add 0 -- the best possible
+score -- and let particles escape the images.)
 
 The coverage term (optional; not in the paper)
 ----------------------------------------------
@@ -74,7 +78,7 @@ from tracker import body as B
 from tracker.camera import Camera
 
 __all__ = ["Evidence", "SamplePattern", "log_weights", "errors", "errors_numpy", "coverage_errors",
-           "coverage_errors_numpy", "TERMS", "DEFAULT_TERMS", "FOREGROUND_STEP"]
+           "coverage_errors_numpy", "TERMS", "DEFAULT_TERMS", "FOREGROUND_STEP", "OUT_OF_VIEW_COST"]
 
 
 @dataclass(frozen=True)
@@ -114,6 +118,11 @@ FOREGROUND_STEP = 4
 
 #: cost of a uint8 map value v: (1 - v/255)^2
 COST_LUT = ((1.0 - np.arange(256) / 255.0) ** 2).astype(np.float64)
+
+#: cost of a sample point no camera pixel sees (outside the image, behind the camera or past
+#: the lens fold): the largest cost, that of background with no edge -- the camera cannot
+#: confirm that part of the body, so it counts against the pose
+OUT_OF_VIEW_COST = 1.0
 
 
 def _to_u8(a: np.ndarray) -> np.ndarray:
@@ -224,8 +233,8 @@ class Evidence:
         """
         C, H, W = self.shape
         u, v, ok = self.project_float(X)
-        ui = np.rint(u).astype(np.int64)
-        vi = np.rint(v).astype(np.int64)
+        ui = np.rint(np.where(ok, u, -1.0)).astype(np.int64)     # no huge values from behind a camera
+        vi = np.rint(np.where(ok, v, -1.0)).astype(np.int64)
         ok = ok & (ui >= 0) & (ui < W) & (vi >= 0) & (vi < H)
         idx = np.where(ok, (np.arange(C).reshape((C,) + (1,) * (ui.ndim - 1)) * H + vi) * W + ui, 0)
         return idx, ok
@@ -451,28 +460,29 @@ def _kernel_impl(start, end, radii, centres, R, t, K, dist, max_r2, edge_s, sil_
                             xc = R[c, 0, 0] * px + R[c, 0, 1] * py + R[c, 0, 2] * pz + t[c, 0]
                             yc = R[c, 1, 0] * px + R[c, 1, 1] * py + R[c, 1, 2] * pz + t[c, 1]
                             zc = R[c, 2, 0] * px + R[c, 2, 1] * py + R[c, 2, 2] * pz + t[c, 2]
-                            if zc <= 1e-6:
-                                continue
-                            x = xc / zc
-                            y = yc / zc
-                            r2 = x * x + y * y
-                            if r2 > max_r2[c]:
-                                continue
-                            radial = 1.0 + r2 * (dist[c, 0] + r2 * (dist[c, 1] + r2 * dist[c, 4]))
-                            xd = x * radial + 2.0 * dist[c, 2] * x * y + dist[c, 3] * (r2 + 2.0 * x * x)
-                            yd = y * radial + dist[c, 2] * (r2 + 2.0 * y * y) + 2.0 * dist[c, 3] * x * y
-                            uu = K[c, 0, 0] * xd + K[c, 0, 1] * yd + K[c, 0, 2]
-                            vv = K[c, 1, 1] * yd + K[c, 1, 2]
-                            ui = int(np.rint(uu))
-                            vi = int(np.rint(vv))
-                            if ui < 0 or ui >= W or vi < 0 or vi >= H:
-                                continue
-                            flat = (c * H + vi) * W + ui
+                            # a sample out of view (behind the camera, past the lens fold or
+                            # outside the image) costs OUT_OF_VIEW_COST
+                            cost = OUT_OF_VIEW_COST
+                            if zc > 1e-6:
+                                x = xc / zc
+                                y = yc / zc
+                                r2 = x * x + y * y
+                                if r2 <= max_r2[c]:
+                                    radial = 1.0 + r2 * (dist[c, 0] + r2 * (dist[c, 1] + r2 * dist[c, 4]))
+                                    xd = x * radial + 2.0 * dist[c, 2] * x * y + dist[c, 3] * (r2 + 2.0 * x * x)
+                                    yd = y * radial + dist[c, 2] * (r2 + 2.0 * y * y) + 2.0 * dist[c, 3] * x * y
+                                    uu = K[c, 0, 0] * xd + K[c, 0, 1] * yd + K[c, 0, 2]
+                                    vv = K[c, 1, 1] * yd + K[c, 1, 2]
+                                    ui = int(np.rint(uu))
+                                    vi = int(np.rint(vv))
+                                    if ui >= 0 and ui < W and vi >= 0 and vi < H:
+                                        flat = (c * H + vi) * W + ui
+                                        cost = lut[edge_map[flat]] if kind == 0 else lut[sil_map[flat]]
                             if kind == 0:
-                                e_sum += lut[edge_map[flat]]
+                                e_sum += cost
                                 e_cnt += 1
                             else:
-                                s_sum += lut[sil_map[flat]]
+                                s_sum += cost
                                 s_cnt += 1
             out_edge[n, c] = e_sum / e_cnt if e_cnt > 0 else 0.0
             out_sil[n, c] = s_sum / s_cnt if s_cnt > 0 else 0.0
@@ -589,7 +599,5 @@ def errors_numpy(model, x, evidence, pattern=None, pose=None):
     out = []
     for pts, m in ((edge_pts, evidence.edge), (sil_pts, evidence.sil)):
         idx, ok = evidence.project(pts.reshape(C, N, -1, 3))
-        total = np.where(ok, COST_LUT[m[idx]], 0.0).sum(axis=-1)
-        n = ok.sum(axis=-1)
-        out.append((total / np.maximum(n, 1)).T)
+        out.append(np.where(ok, COST_LUT[m[idx]], OUT_OF_VIEW_COST).mean(axis=-1).T)
     return out[0], out[1]

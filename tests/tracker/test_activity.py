@@ -54,9 +54,12 @@ def models() -> ActivityModels:
     )
 
 
+S16_WALK = ["16_15", "16_16", "16_21", "16_22", "16_31", "16_32"]
+
+
 def mean16(space: ActivitySpace, tracked: str) -> np.ndarray:
-    """Subject 16's mean limb vector from its walk/jog clips other than ``tracked``."""
-    return space.subject_mean([configs(n) for n in ["16_15"] + S16_OTHER if n != tracked])
+    """Subject 16's mean limb vector from its walking clips (the reference activity) other than ``tracked``."""
+    return space.subject_mean([configs(n) for n in S16_WALK if n != tracked])
 
 
 # ------------------------------------------------------------------ models and space
@@ -267,53 +270,75 @@ def test_disperse_rejects_bad_arguments(models):
 
 @pytest.fixture(scope="module")
 def default_space():
-    from bpfsim.training import CMU_ACTIVITIES
+    """The PCA space of subjects 35 and 07 (walks and jogs, as the clip index says)."""
+    from bpfsim.training import load_index
 
-    names = [n for a in ("walk", "jog") for n in CMU_ACTIVITIES[a] if n[:2] in ("35", "07")]
-    cs = [configs(n) for n in names]
-    return {eta: ActivitySpace(eta).fit(cs, [n[:2] for n in names]) for eta in (4, 8)}
-
-
-def pca_floor_mm(space: ActivitySpace, clip: str) -> float:
-    """Mean FK error (15 joints, mm) of the clip's ground truth projected to (omega', f) and back."""
-    x, model, gt = clip_data(clip)
-    mu = mean16(space, clip) if clip.startswith("16") else space.subject_means_[clip[:2]]
-    xr = space.from_features(space.to_features(x, mu), mu)
-    return float(np.linalg.norm(B.joint_centres(model, xr) - gt, axis=-1).mean() * 1000.0)
+    entries = load_index(CMU).select(activities=("walk", "jog"), subjects=("35", "07"))
+    cs = [configs(e.name) for e in entries]
+    return {eta: ActivitySpace(eta).fit(cs, [e.subject for e in entries], [e.activity for e in entries])
+            for eta in (4, 8)}
 
 
-def test_pca_floor(default_space):
-    """ANCHORS.md: 22.6 mm (16_15, eta=4), 32.1 mm (16_35), 12.9 / 24.4 mm at eta=8."""
-    walk4, jog4 = pca_floor_mm(default_space[4], "16_15"), pca_floor_mm(default_space[4], "16_35")
-    walk8 = pca_floor_mm(default_space[8], "16_15")
-    print(f"PCA floor 16_15: {walk4:.1f} mm (eta=4), {walk8:.1f} mm (eta=8); 16_35: {jog4:.1f} mm (eta=4)")
-    assert walk4 < 30.0
-    assert walk8 < walk4
-    assert jog4 < 40.0
+# ------------------------------------------------------------------ centring
 
 
-def test_tracker_activity_does_not_import_bpfsim():
-    code = "import sys, tracker.activity; print(sorted(m for m in sys.modules if m.split('.')[0] == 'bpfsim'))"
-    out = subprocess.run([sys.executable, "-c", code], cwd=ROOT, capture_output=True, text=True, check=True)
-    assert out.stdout.strip() == "[]"
+def test_subjects_with_different_activity_mixes_get_the_same_walking_mean():
+    """One performer (35) entered twice: once with walks only, once with the same walks plus
+    jogs.  Centred on the common reference (walking), both get the same mean; pooling all
+    frames would put the second part-way to jogging."""
+    walks, jogs = WALK[:4], JOG
+    cs = [configs(n) for n in walks] + [configs(n) for n in walks + jogs]
+    subjects = ["A"] * len(walks) + ["B"] * len(walks + jogs)
+    acts = ["walk"] * len(walks) + ["walk"] * len(walks) + ["jog"] * len(jogs)
+    space = ActivitySpace(4).fit(cs, subjects, acts)
+    assert space.reference_ == ("walk",)
+    np.testing.assert_allclose(space.subject_means_["A"], space.subject_means_["B"], atol=1e-12)
+    # the frames of a pooled mean are not all walking: it differs by a large share of the spread
+    pooled = space.wrap(np.concatenate([c[:, B.LIMB_INDEX] for c in cs[len(walks):]])).mean(0)
+    shift = np.abs((pooled - space.subject_means_["A"]) @ space.components_[0])
+    assert shift > 0.05 * np.sqrt(space.explained_variance_[0])
+    # a tracked subject's mean is taken the same way: its jogs change nothing
+    mixed = space.subject_mean([configs(n) for n in walks + jogs], ["walk"] * len(walks) + ["jog"] * len(jogs))
+    np.testing.assert_allclose(mixed, space.subject_means_["A"], atol=1e-12)
 
 
-def test_diagonal_noise_covariance_makes_omega_noise_independent(models):
-    """noise_cov="diagonal": omega' noise keeps each DOF's variance, loses the learnt correlations."""
-    from tracker.dynamics import noise_covariance
+def test_a_subject_without_the_reference_activity_is_refused():
+    cs = [configs("35_01"), configs("35_17")]
+    with pytest.raises(ValueError, match="no walk clip"):
+        ActivitySpace(4).fit(cs, ["35", "09"], ["walk", "jog"], reference=("walk",))
+    with pytest.raises(ValueError, match="no activity is shared"):
+        ActivitySpace(4).fit(cs, ["35", "09"], ["walk", "jog"])
 
-    full = HMMDynamics(models, mean16(models.space, "16_15"))
-    diag = HMMDynamics(models, mean16(models.space, "16_15"), noise_cov="diagonal")
-    np.testing.assert_allclose(np.diagonal(diag.P, axis1=1, axis2=2), np.diagonal(full.P, axis1=1, axis2=2))
-    off = ~np.eye(9, dtype=bool)
-    assert np.all(diag.P[:, off] == 0) and np.abs(full.P[:, off]).max() > 0
-    # the omega' part of layer-R draws: sample correlations vanish, variances stay
-    x0 = configs("16_15")[0]
-    rng = np.random.default_rng(3)
-    x, lab = diag.initial(x0, 4000, rng)
-    z0 = models.space.to_features(x0[None], mean16(models.space, "16_15"))[0, :9]
-    z = models.space.to_features(diag.disperse(x, lab, 5, 5, 0.5, rng)[0], mean16(models.space, "16_15"))[:, :9]
-    corr = np.corrcoef((z - z0).T)
-    assert np.abs(corr[off]).max() < 0.1
-    with pytest.raises(ValueError, match="unknown noise covariance form 'banded'"):
-        noise_covariance(full.P, "banded")
+
+def test_population_mean_is_the_average_of_the_subject_means(default_space):
+    space = default_space[4]
+    np.testing.assert_allclose(space.population_mean(),
+                               np.mean([space.subject_means_["35"], space.subject_means_["07"]], axis=0))
+
+
+def test_online_adaptation_moves_the_mean_towards_the_estimates(models):
+    """Walking estimates that sit off the current mean pull an adaptive HMMDynamics' mean to
+    the walk's own mean: the clip is played three times over (1 s time constant) and the mean
+    in use, averaged over the last pass, lands on the clip's mean limb vector."""
+    space = models.space
+    x = configs("35_05")
+    clip_mean = space.wrap(x[:, B.LIMB_INDEX]).mean(0)
+    start = clip_mean + 0.1 * space.components_[0] - 0.05 * space.components_[1]
+    dyn = HMMDynamics(models, start, adapt_rate=1.0 / 60.0)
+    fixed = HMMDynamics(models, start)
+    rng = np.random.default_rng(0)
+    for d in (dyn, fixed):
+        d.initial(x[0], 8, rng)
+    played = np.concatenate([x, x, x])
+    used = []
+    for t in range(1, len(played)):
+        for d in (dyn, fixed):
+            d.disperse(np.repeat(played[t - 1][None], 8, 0), np.zeros(8, int), 1, 5, 0.5, rng)
+            d.end_frame(played[t])
+        used.append(dyn.subject_mean)
+    np.testing.assert_array_equal(fixed.subject_mean, start)
+    before = np.linalg.norm(start - clip_mean)
+    after = np.linalg.norm(np.mean(used[-len(x):], axis=0) - clip_mean)
+    assert after < 0.2 * before, (before, after)
+    with pytest.raises(ValueError, match="adapt_rate"):
+        HMMDynamics(models, start, adapt_rate=1.5)

@@ -63,12 +63,32 @@ def test_impossible_poses_get_minus_infinity_and_inputs_are_untouched(regress_se
     np.testing.assert_array_equal(x, before)
 
 
-def test_out_of_view_samples_are_skipped(regress_seq):
+def test_a_body_outside_every_camera_scores_worse_than_one_inside(regress_seq):
     seq = regress_seq
-    x = seq.gt_config[10].copy()
-    x[2] += 50.0                                               # 50 m up: above every camera's view
-    edge, sil = errors(seq.body, x[None], _evidence(seq, 10))
-    assert np.all(edge == 0) and np.all(sil == 0)
+    ev = _evidence(seq, 10)
+    x = np.repeat(seq.gt_config[10][None], 4, axis=0)
+    x[1, 2] += 50.0                                            # 50 m up: above every camera's view
+    x[2, 0] += 30.0                                            # 30 m away along x: outside the capture area
+    x[3, :2] += 0.3                                            # inside the views, 0.42 m off the truth
+    ll = log_weights(seq.body, x, ev)
+    assert ll[1] < ll[3] and ll[2] < ll[3] and ll[3] < ll[0]
+    # a camera that sees none of the body gives the worst score: every sample costs 1
+    edge, sil = errors(seq.body, x[1:2], ev)
+    np.testing.assert_array_equal(edge, 1.0)
+    np.testing.assert_array_equal(sil, 1.0)
+    assert ll[1] == -2.0 * len(seq.cameras)
+
+
+def test_samples_out_of_one_image_are_charged_in_the_kernel_and_the_reference(regress_seq, rng):
+    seq = regress_seq
+    ev = _evidence(seq, 10)
+    x = np.repeat(seq.gt_config[10][None], 12, axis=0)
+    x[:, :2] += np.linspace(0.0, 6.0, 12)[:, None]             # walked out through the edge of the views
+    x[1:] += 0.02 * rng.standard_normal(x[1:].shape)
+    for a, b in zip(errors(seq.body, x, ev), errors_numpy(seq.body, x, ev)):
+        np.testing.assert_allclose(a, b, atol=1e-12)
+    edge, sil = errors(seq.body, x, ev)
+    assert sil[-1].min() == 1.0 and sil[0].max() < 0.05      # far out: all charged; at the truth: seen
 
 
 def test_evidence_rejects_wrong_shapes(regress_seq):
