@@ -50,7 +50,7 @@ __all__ = ["error_figure", "share_figure", "overlay_figure", "compare_figure", "
            "run_label", "label_spans", "find_sequence", "save_figure"]
 
 #: line colour per method (others take the colour cycle)
-METHOD_COLOURS = {"apf": "#1f77b4", "hmm": "#ff7f0e"}
+METHOD_COLOURS = {"apf": "#1f77b4", "hmm": "#ff7f0e", "hybrid": "#2ca02c"}
 #: background / strip colour per activity label
 ACTIVITY_COLOURS = {"walk": "#cfe3f3", "jog": "#d9d9d9", "run": "#f3d9cf"}
 _CYCLE = ("#2ca02c", "#d62728", "#9467bd", "#8c564b", "#e377c2", "#7f7f7f", "#bcbd22", "#17becf")
