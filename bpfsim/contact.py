@@ -8,8 +8,12 @@ coordinates with pixel centres at integers, as
 :meth:`tracker.camera.Camera.project` returns them) are drawn as small
 circles on all three panels of their camera's row, left-side joints green,
 right-side red, the rest (pelvis, thorax, head) yellow; joints outside the
-image or with non-finite coordinates are skipped.  An optional label per
-row (the camera's name) is printed in the image panel's corner.
+image or with non-finite coordinates are skipped.  When cone outlines are
+given (:func:`cone_outlines`: the tracker's 10 cones in a configuration,
+each the convex hull of its projected end circles), they are drawn as thin
+cyan polygons on all three panels, so a mesh render shows how far the body
+the tracker models is from the body filmed.  An optional label per row (the
+camera's name) is printed in the image panel's corner.
 
 Writing is atomic: the PNG is encoded in memory, written to a temporary
 file beside ``path`` and moved into place with :func:`os.replace`.
@@ -27,11 +31,35 @@ from bpfsim.fileio import write_bytes_atomic
 
 from tracker.body import JOINTS
 
-__all__ = ["contact_sheet", "contact_sheet_image"]
+__all__ = ["contact_sheet", "contact_sheet_image", "cone_outlines"]
 
 _GAP = 4
 _GAP_GREY = 128
 _COLOURS_RGB = {"l": (40, 220, 40), "r": (230, 40, 40), "c": (240, 220, 30)}
+_CONE_RGB = (0, 230, 255)
+
+
+def cone_outlines(model, x: np.ndarray, cameras, n_points: int = 16) -> list:
+    """Image outlines of the tracker's cones in configuration ``x`` (31,), per camera.
+
+    Returns
+    -------
+    list (one per camera) of list of (M, 2) float ndarray
+        Convex hull of each cone's projected end circles, px (distorted image
+        coordinates); cones with a point behind the camera are left out.
+    """
+    from bpfsim.render.base import body_transforms, cone_outline_points
+
+    pts = cone_outline_points(model, body_transforms(model, np.asarray(x, float)), n_points)   # (10, 2n, 3)
+    out = []
+    for cam in cameras:
+        uv, z = cam.project(pts)
+        polys = []
+        for s in range(pts.shape[0]):
+            if np.all(z[s] > 0.05) and np.all(np.isfinite(uv[s])):
+                polys.append(cv2.convexHull(uv[s].astype(np.float32)).reshape(-1, 2).astype(float))
+        out.append(polys)
+    return out
 
 
 def _joint_colour(name: str) -> tuple:
@@ -40,7 +68,7 @@ def _joint_colour(name: str) -> tuple:
 
 def contact_sheet_image(images: np.ndarray, sils: np.ndarray, edges: np.ndarray,
                         joints_uv: np.ndarray | None = None, labels: Sequence[str] | None = None,
-                        radius: int = 3) -> np.ndarray:
+                        radius: int = 3, outlines: Sequence | None = None) -> np.ndarray:
     """The contact sheet as an RGB array (see module docs).
 
     Parameters
@@ -57,6 +85,8 @@ def contact_sheet_image(images: np.ndarray, sils: np.ndarray, edges: np.ndarray,
         One per camera.
     radius : int
         Joint circle radius, px.
+    outlines : sequence of C lists of (M, 2) arrays, optional
+        Polygons (px) drawn on every panel of their camera, e.g. :func:`cone_outlines`.
 
     Returns
     -------
@@ -76,12 +106,18 @@ def contact_sheet_image(images: np.ndarray, sils: np.ndarray, edges: np.ndarray,
             raise ValueError(f"contact_sheet: joints_uv must have shape {(C, len(JOINTS), 2)}, got {joints_uv.shape}")
     if labels is not None and len(labels) != C:
         raise ValueError(f"contact_sheet: {len(labels)} labels for {C} cameras")
+    if outlines is not None and len(outlines) != C:
+        raise ValueError(f"contact_sheet: {len(outlines)} outline lists for {C} cameras")
     sheet = np.full((C * H + (C - 1) * _GAP, 3 * W + 2 * _GAP, 3), _GAP_GREY, np.uint8)
     for c in range(C):
         y0 = c * (H + _GAP)
         panels = [images[c].copy(),
                   np.repeat(np.where(sils[c] != 0, np.uint8(255), np.uint8(0))[..., None], 3, axis=2),
                   np.repeat(edges[c][..., None], 3, axis=2)]
+        if outlines is not None:
+            polys = [np.round(np.asarray(q, float) * 16).astype(np.int32) for q in outlines[c] if len(q) >= 2]
+            for p in panels:
+                cv2.polylines(p, polys, True, _CONE_RGB, thickness=1, lineType=cv2.LINE_AA, shift=4)
         if joints_uv is not None:
             for j, name in enumerate(JOINTS):
                 u, v = joints_uv[c, j]
@@ -101,7 +137,7 @@ def contact_sheet_image(images: np.ndarray, sils: np.ndarray, edges: np.ndarray,
 
 
 def contact_sheet(images: np.ndarray, sils: np.ndarray, edges: np.ndarray, joints_uv: np.ndarray | None,
-                  path, labels: Sequence[str] | None = None, radius: int = 3) -> Path:
+                  path, labels: Sequence[str] | None = None, radius: int = 3, outlines: Sequence | None = None) -> Path:
     """Write the contact sheet PNG to ``path`` atomically (see :func:`contact_sheet_image`).
 
     Returns
@@ -117,7 +153,7 @@ def contact_sheet(images: np.ndarray, sils: np.ndarray, edges: np.ndarray, joint
     path = Path(path)
     if path.suffix.lower() != ".png":
         raise ValueError(f"{path}: a contact sheet is a PNG; give a path ending in .png")
-    sheet = contact_sheet_image(images, sils, edges, joints_uv, labels=labels, radius=radius)
+    sheet = contact_sheet_image(images, sils, edges, joints_uv, labels=labels, radius=radius, outlines=outlines)
     ok, buf = cv2.imencode(".png", cv2.cvtColor(sheet, cv2.COLOR_RGB2BGR))
     if not ok:
         raise ValueError(f"{path}: PNG encoding failed")

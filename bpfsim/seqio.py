@@ -478,7 +478,9 @@ def sequence_info(path) -> dict:
         ``duration_s``, ``width``, ``height``, ``cameras`` (list of ``{name,
         centre_m}``), ``activities`` (label -> frame count), ``segments``
         (``[label, first, last]`` runs of one label), ``image_format``,
-        ``degradations`` and ``evidence`` (the scene's tables), ``software``,
+        ``degradations`` and ``evidence`` (the scene's tables), ``body`` (the scene's
+        ``[body]``: ``model`` "cones" or "mesh", ...), ``calibration_error`` (None, or the
+        error of the calibration the tracker is given), ``software``,
         ``size_mb``, ``messages`` (count).
 
     Raises
@@ -506,6 +508,8 @@ def sequence_info(path) -> dict:
         "segments": [[lab, first, stop - 1] for lab, first, stop in label_spans(labels)],
         "image_format": (scene.get("render") or {}).get("image_format", "png"),
         "degradations": scene.get("degradations"), "evidence": scene.get("evidence"),
+        "body": scene.get("body") or {"model": "cones"},
+        "calibration_error": (scene.get("rig") or {}).get("calibration_error"),
         "software": sm.get("software"), "size_mb": path.stat().st_size / 1e6,
         "messages": int(summary.statistics.message_count) if summary and summary.statistics else None,
     }
@@ -630,6 +634,11 @@ class Frame:
     images : (C, H, W, 3) uint8 RGB
     silhouettes : (C, H, W) uint8
     edges : (C, H, W) uint8
+    body : tracker.body.BodyModel or None
+        The tracker's cone body (None if the file has no ``body_model`` record).
+    true_cameras : list of tracker.camera.Camera
+        The cameras the images were rendered with (``cameras``, the given calibration,
+        unless the scene has a calibration error).
     """
 
     index: int
@@ -640,6 +649,12 @@ class Frame:
     images: np.ndarray
     silhouettes: np.ndarray
     edges: np.ndarray
+    body: Any = None
+    true_cameras: list | None = None
+
+    def __post_init__(self):
+        if self.true_cameras is None:
+            object.__setattr__(self, "true_cameras", self.cameras)
 
 
 def read_frame(path, frame: int) -> Frame:
@@ -656,6 +671,7 @@ def read_frame(path, frame: int) -> Frame:
     FileNotFoundError, ValueError
         As :func:`read_sequence`; also a frame index out of range.
     """
+    from tracker.body import BodyModel
     from tracker.camera import Camera
 
     path = Path(path)
@@ -667,6 +683,9 @@ def read_frame(path, frame: int) -> Frame:
             raise ValueError(f"{path}: frame must be in 0..{F - 1}, got {frame!r}")
         frame = int(frame)
         cameras = [Camera.from_dict(d) for d in json.loads(meta["cameras"]["json"])]
+        true_cameras = ([Camera.from_dict(d) for d in json.loads(meta["true_cameras"]["json"])]
+                        if "true_cameras" in meta else None)
+        body = BodyModel.from_dict(json.loads(meta["body_model"]["json"])) if "body_model" in meta else None
         C, H, W = len(cameras), cameras[0].height, cameras[0].width
         want = [f"/cam{i}/{k}" for i in range(C) for k in IMAGE_KINDS] + ["/gt/config", "/gt/joints",
                                                                            "/gt/activity"]
@@ -691,7 +710,7 @@ def read_frame(path, frame: int) -> Frame:
     return Frame(index=frame, cameras=cameras, label=got["/gt/activity"]["label"],
                  gt_config=np.asarray(got["/gt/config"]["x"], float),
                  gt_joints=np.asarray(got["/gt/joints"]["joints"], float),
-                 images=images, silhouettes=sil, edges=edges)
+                 images=images, silhouettes=sil, edges=edges, body=body, true_cameras=true_cameras)
 
 
 @contextmanager

@@ -1,4 +1,4 @@
-"""``bpfsim demo [--output out/demo] [--particles 40] [--layers 5] [--seed 0] [--frames N]``: the main demo.
+"""``bpfsim demo [--output out/demo] [--particles 40] [--layers 5] [--seed 0] [--frames N] [--body mesh|cones]``: the main demo.
 
 Walking, then jogging: subject 16 (never trained on) tracked by standard APF
 in the full 31-D space and by the behaviour-based method (HMM dispersion in
@@ -12,8 +12,11 @@ Steps, each reusing what is up to date in ``--output`` (``--fresh`` redoes
 them; see :mod:`bpfsim.experiment`, which does the work -- the demo is an
 experiment built in code):
 
-1. **sequence** -- render ``scenes/combo-s16.toml`` (CMU 16_15 walk -> 16_35,
-   16_36 jog; 4 cameras, 656 x 490, 60 Hz) into ``OUTPUT/combo-s16.mcap``;
+1. **sequence** -- render ``scenes/combo-s16-mesh.toml`` (CMU 16_15 walk -> 16_35,
+   16_36 jog; 4 cameras, 656 x 490, 60 Hz) into ``OUTPUT/combo-s16-mesh.mcap``: the
+   subject is filmed as a skinned human mesh (:mod:`bpfsim.mesh`), a body the
+   tracker's cones do not model; ``--body cones`` renders the tracker's own cones
+   instead (``scenes/combo-s16.toml``, the best case);
 2. **models** -- train the activity models on the default training set
    (:func:`bpfsim.training.default_training_set`: no subject 16) into
    ``OUTPUT/models``;
@@ -58,17 +61,23 @@ def add_parser(sub) -> None:
     p.add_argument("--layers", type=int, default=5, help="annealing layers (default 5)")
     p.add_argument("--seed", type=int, default=0, help="seed of the training and of both runs (default 0)")
     p.add_argument("--frames", type=int, default=None, help="track only the first N frames")
+    p.add_argument("--body", choices=("mesh", "cones"), default="mesh",
+                   help="render the subject as a skinned mesh (default) or as the tracker's own cones")
     p.add_argument("--fresh", action="store_true", help="render, train and track again even if outputs exist")
     p.add_argument("--quiet", action="store_true", help="no progress display")
     p.set_defaults(func=run)
 
 
-def demo_experiment(output: Path, particles: int = 40, layers: int = 5, seed: int = 0, frames: int | None = None):
-    """The demo as an :class:`bpfsim.experiment.Experiment`."""
+def demo_experiment(output: Path, particles: int = 40, layers: int = 5, seed: int = 0, frames: int | None = None,
+                    body: str = "cones"):
+    """The demo as an :class:`bpfsim.experiment.Experiment`; ``body`` is ``"mesh"`` (what ``bpfsim demo``
+    renders by default) or ``"cones"``."""
     from bpfsim.experiment import Experiment, FiguresSpec, ModelsSpec, RunSpec
     from bpfsim.training import DEFAULT_SCENES
 
-    scene = DEFAULT_SCENES.parent / "combo-s16.toml"
+    if body not in ("mesh", "cones"):
+        raise ValueError(f"demo: body must be 'mesh' or 'cones', got {body!r}")
+    scene = DEFAULT_SCENES.parent / ("combo-s16-mesh.toml" if body == "mesh" else "combo-s16.toml")
     if not scene.is_file():
         raise FileNotFoundError(f"{scene}: the demo's scene file is missing")
     runs = (RunSpec("apf", "apf", particles, layers, noise_cov="diagonal"),
@@ -106,14 +115,15 @@ def run(args) -> int:
     if args.frames is not None and args.frames < 2:
         raise UserError(f"--frames must be >= 2, got {args.frames}")
     t0 = time.perf_counter()
-    exp = demo_experiment(args.output, args.particles, args.layers, args.seed, args.frames)
+    exp = demo_experiment(args.output, args.particles, args.layers, args.seed, args.frames, body=args.body)
     res = run_experiment(exp, fresh=args.fresh, progress=not args.quiet)
     wall = time.perf_counter() - t0
 
     rows = [(r.label, res.summaries[r.label][args.seed]) for r in exp.runs]
     table = summary_markdown(rows)
     floor = "" if res.floor is None else f"\n\nPCA floor of the sequence: {res.floor:.1f} mm."
-    md = (f"# bpfsim demo\n\nSequence `{res.sequence_path}` (subject 16 walking, then jogging), "
+    filmed = "as a skinned mesh the tracker does not model" if args.body == "mesh" else "as the tracker's own cones"
+    md = (f"# bpfsim demo\n\nSequence `{res.sequence_path}` (subject 16 walking, then jogging, {filmed}), "
           f"{args.particles} particles x {args.layers} layers, seed {args.seed}; models `{res.models_dir}` "
           f"(trained without subject 16). `apf` (standard APF) and `hmm` disperse with a diagonal P; "
           f"`apf-full` is APF with the full matrix P.\n\n{table}{floor}\n\nErrors: mean distance over the 15 joint "
@@ -123,7 +133,7 @@ def run(args) -> int:
     write_text_atomic(out / "summary.md", md)
     write_text_atomic(out / "summary.json", json.dumps(json_safe({
         "sequence": str(res.sequence_path), "models": str(res.models_dir), "particles": args.particles,
-        "layers": args.layers, "seed": args.seed, "frames": args.frames, "pca_floor_mm": res.floor,
+        "layers": args.layers, "seed": args.seed, "frames": args.frames, "body": args.body, "pca_floor_mm": res.floor,
         "wall_s": wall,
         "runs": [{"label": r.label, "method": r.method, "noise_cov": r.noise_cov, "file": str(res.run_files[r.label][args.seed]),
                   "summary": res.summaries[r.label][args.seed]} for r in exp.runs],

@@ -1,8 +1,11 @@
-"""Rendering the cone body as calibrated colour cameras see it.
+"""Rendering the body as calibrated colour cameras see it: the tracker's cones, or a mesh.
 
 * :class:`Renderer` (:mod:`bpfsim.render.base`): the contract --
-  ``render(model, x, cameras)`` returns ``"image"`` (C, H, W, 3) uint8 RGB
-  and ``"silhouette"`` (C, H, W) bool (and ``"depth"`` on request).
+  ``render(model, x, cameras)`` (the cone body in configuration ``x``) and
+  ``render_surface(surface, vertices, cameras)`` (a triangle mesh with region
+  colours, :class:`Surface`, e.g. the skinned body of :mod:`bpfsim.mesh`) both
+  return ``"image"`` (C, H, W, 3) uint8 RGB and ``"silhouette"`` (C, H, W) bool
+  (and ``"depth"`` on request).
 * :class:`PyrenderRenderer` (:mod:`bpfsim.render.pyrender_backend`): shaded
   OpenGL rendering through pyrender and OSMesa, lens distortion by remap.
   Imported lazily: ``bpfsim.render`` itself needs neither pyrender nor OSMesa.
@@ -14,11 +17,11 @@
 
 from __future__ import annotations
 
-from .base import BACKGROUND, SEGMENT_COLOURS, Renderer, segment_transforms, undistorted_grid
+from .base import BACKGROUND, SEGMENT_COLOURS, Renderer, Surface, segment_transforms, undistorted_grid
 from .fake import FakeRenderer
 
-__all__ = ["Renderer", "FakeRenderer", "PyrenderRenderer", "make_renderer", "SEGMENT_COLOURS", "BACKGROUND",
-           "segment_transforms", "undistorted_grid"]
+__all__ = ["Renderer", "Surface", "FakeRenderer", "PyrenderRenderer", "make_renderer", "SEGMENT_COLOURS",
+           "BACKGROUND", "segment_transforms", "undistorted_grid"]
 
 BACKENDS = ("pyrender", "fake")
 

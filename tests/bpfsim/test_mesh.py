@@ -105,10 +105,33 @@ def test_subject16_mesh_wraps_the_ground_truth_joints(walk_mesh, rig):
         assert abs(v[:, 2].max() - J[JOINTS.index("head"), 2]) < 0.05
         assert -0.03 < v[:, 2].min() < 0.04
         # the face looks forward (left hip -> right hip, crossed with up)
-        nose = v[np.argmin(rig.vertices[:, 1])]          # the most forward rest vertex (-y)
+        head = np.flatnonzero(np.argmax(rig.weights, axis=1) == rig.bone("Head"))
+        nose = v[head[np.argmin(rig.vertices[head, 1])]]   # the head's most forward rest vertex (-y)
         left = J[JOINTS.index("lhip")] - J[JOINTS.index("rhip")]
         fwd = np.cross(left, [0.0, 0.0, 1.0])
         assert (nose - J[JOINTS.index("head")]) @ fwd > 0
+
+
+def test_each_bone_takes_the_subjects_length(walk_mesh, rig):
+    """Lengthen one ASF bone (the left forearm) by 30 %: the mesh's left forearm follows."""
+    import dataclasses
+
+    _, prep = walk_mesh
+    clip = prep.motion.clip
+    off = np.array(clip.offsets)
+    off[clip.index("lwrist")] *= 1.3                  # the radius bone ends 30 % further out
+    long_clip = dataclasses.replace(clip, offsets=off)
+    k = rig.bone("LeftForeArm")
+    dom = np.argmax(rig.weights, axis=1) == k
+
+    def length(c):   # extent of the forearm's skin along the elbow -> wrist direction, m
+        v = skin(rig, bone_matrices(retarget(rig, c), c, [0])[0])
+        P = c.global_positions()[0] @ np.array([[1.0, 0, 0], [0, 0, -1.0], [0, 1.0, 0]]).T
+        axis = P[c.index("lwrist")] - P[c.index("lradius")]
+        t = v[dom] @ (axis / np.linalg.norm(axis))
+        return np.ptp(t)
+
+    assert length(long_clip) / length(clip) == pytest.approx(1.3, rel=0.05)
 
 
 def test_girth_scale_widens_the_mesh_not_its_length(walk_mesh, rig):
@@ -231,13 +254,19 @@ def test_calibration_error_is_seeded_and_exact():
         calibration_error(cams, np.random.default_rng(0), rotation_deg=-1.0)
 
 
-def test_sequence_stores_true_and_given_cameras(tmp_path):
-    """The images come from the true cameras; the tracker reads the erroneous ones."""
-    err = load_scene(SCENES / "combo-s16-mesh-calib.toml")
-    exact = load_scene(SCENES / "combo-s16-mesh.toml")
+@pytest.fixture(scope="module")
+def calib_pair(tmp_path_factory):
+    """Two frames of combo-s16-mesh-calib and of combo-s16-mesh (fake renderer): their paths."""
+    d = tmp_path_factory.mktemp("calib")
     r = FakeRenderer()
-    a = read_sequence(generate(err, tmp_path / "err.mcap", frames=2, renderer=r, workers=0))
-    b = read_sequence(generate(exact, tmp_path / "exact.mcap", frames=2, renderer=r, workers=0))
+    err = generate(load_scene(SCENES / "combo-s16-mesh-calib.toml"), d / "err.mcap", frames=2, renderer=r, workers=0)
+    exact = generate(load_scene(SCENES / "combo-s16-mesh.toml"), d / "exact.mcap", frames=2, renderer=r, workers=0)
+    return err, exact
+
+
+def test_sequence_stores_true_and_given_cameras(calib_pair):
+    """The images come from the true cameras; the tracker reads the erroneous ones."""
+    a, b = (read_sequence(p) for p in calib_pair)
     assert np.array_equal(a.silhouettes, b.silhouettes)          # rendered through the same, true, cameras
     for given, true, ref in zip(a.cameras, a.true_cameras, b.cameras):
         assert np.array_equal(true.R, ref.R) and np.array_equal(true.K, ref.K)
@@ -245,3 +274,77 @@ def test_sequence_stores_true_and_given_cameras(tmp_path):
     assert b.true_cameras is b.cameras                           # no error: one set of cameras
     # the tracker's inputs (tracking.py) take sequence.cameras: the given ones
     assert not np.array_equal(a.cameras[0].R, a.true_cameras[0].R)
+    from bpfsim.seqio import sequence_info
+
+    info = sequence_info(calib_pair[0])
+    assert info["body"]["model"] == "mesh"
+    assert info["calibration_error"] == {"rotation_deg": 1.0, "translation_mm": 10.0, "focal_pct": 1.0}
+    assert sequence_info(calib_pair[1])["calibration_error"] is None
+
+
+def test_contact_sheet_overlays_cones_and_true_joints(calib_pair, tmp_path):
+    import cv2
+
+    from bpfsim.cli import main
+    from bpfsim.contact import cone_outlines
+    from bpfsim.seqio import read_frame
+
+    out = tmp_path / "sheet.png"
+    assert main(["contact-sheet", str(calib_pair[0]), "--frame", "1", "-o", str(out)]) == 0
+    sheet = cv2.cvtColor(cv2.imread(str(out)), cv2.COLOR_BGR2RGB)
+    cyan = np.all(np.abs(sheet.astype(int) - (0, 230, 255)) < 40, axis=-1)
+    assert cyan.sum() > 500                                 # the cones are drawn
+    fr = read_frame(calib_pair[0], 1)
+    assert fr.body is not None and not np.array_equal(fr.true_cameras[0].R, fr.cameras[0].R)
+    polys = cone_outlines(fr.body, fr.gt_config, fr.cameras)
+    assert len(polys) == len(fr.cameras) and all(len(p) == 10 for p in polys)
+    bare = tmp_path / "bare.png"
+    assert main(["contact-sheet", str(calib_pair[0]), "--frame", "1", "--no-cones", "-o", str(bare)]) == 0
+    sheet = cv2.cvtColor(cv2.imread(str(bare)), cv2.COLOR_BGR2RGB)
+    assert np.all(np.abs(sheet.astype(int) - (0, 230, 255)) < 40, axis=-1).sum() < 0.1 * cyan.sum()
+
+
+def test_girth_scale_widens_rendered_cones_only(tmp_path):
+    """For cones, girth_scale changes the rendered radii, never the body the tracker is given."""
+    plain = load_scene(SCENES / "walk-s16.toml")
+    wide = parse_scene(plain.text + '\n[body]\ngirth_scale = 1.3\n', plain.path)
+    r = FakeRenderer()
+    a = read_sequence(generate(plain, tmp_path / "a.mcap", frames=1, renderer=r, workers=0))
+    b = read_sequence(generate(wide, tmp_path / "b.mcap", frames=1, renderer=r, workers=0))
+    assert np.array_equal(a.body.radii, b.body.radii)
+    area_a, area_b = (s.silhouettes[0].astype(bool).sum() for s in (a, b))
+    assert 1.1 < area_b / area_a < 1.3
+
+
+def test_mesh_iou_tool_reports_per_camera(capsys):
+    import importlib.util
+    import json
+
+    spec = importlib.util.spec_from_file_location("mesh_iou", ROOT / "tools" / "mesh_iou.py")
+    tool = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(tool)
+    assert tool.main([str(SCENES / "walk-s16-mesh.toml"), "--backend", "fake", "--every", "60", "--json"]) == 0
+    res = json.loads(capsys.readouterr().out)
+    (scene,) = res["scenes"]
+    assert scene["scene"] == "walk-s16-mesh" and scene["frames"] == 4 and len(scene["cameras"]) == 4
+    for v in scene["cameras"].values():
+        # different bodies, same place: they overlap, but far from perfectly (measured 0.70-0.79)
+        assert 0.55 < v["iou_min"] <= v["iou_mean"] < 0.9
+    with pytest.raises(SystemExit):
+        tool.main([str(SCENES / "walk-s16.toml"), "--backend", "fake"])
+
+
+def test_demo_renders_the_mesh():
+    import argparse
+
+    from bpfsim.commands.demo import add_parser, demo_experiment
+
+    sub = argparse.ArgumentParser().add_subparsers()
+    add_parser(sub)
+    args = sub.choices["demo"].parse_args([])
+    assert args.body == "mesh"
+    exp = demo_experiment(Path("out/demo"), body=args.body)
+    assert exp.scene.name == "combo-s16-mesh.toml" and load_scene(exp.scene).body.model == "mesh"
+    assert demo_experiment(Path("out/demo"), body="cones").scene.name == "combo-s16.toml"
+    with pytest.raises(ValueError, match="body"):
+        demo_experiment(Path("out/demo"), body="nurbs")
