@@ -26,7 +26,7 @@ from __future__ import annotations
 
 import numpy as np
 
-__all__ = ["COARSE_GRID", "FINE_GRID", "subject_space", "fit_translation", "activity_bounds"]
+__all__ = ["COARSE_GRID", "FINE_GRID", "subject_space", "fit_translation", "activity_bounds", "motion_pca_floor"]
 
 
 def _grid(half: float, step: float) -> np.ndarray:
@@ -112,3 +112,16 @@ def activity_bounds(sequence, models, terms=None, every: int = 5) -> dict:
     r = np.array(rows).reshape(-1, 4)
     keys = ("representation_mm", "pca_floor_mm", "fitted_pca_floor_mm", "likelihood_resolution_mm")
     return {"frames": len(rows), **{k: float(v) for k, v in zip(keys, r.mean(axis=0))}}
+
+
+def motion_pca_floor(space, mean, configs, joints, body) -> float:
+    """PCA floor (mm) of MoCap ground truth without rendering: configurations ``configs``
+    (F, 31) through ``space`` (with the subject mean ``mean`` (22,) rad) and back, against the
+    MoCap joint centres ``joints`` (F, 15, 3) m of body model ``body``; mean over frames 1..F-1
+    (as :func:`bpfsim.experiment.pca_floor` for a sequence)."""
+    from tracker.body import joint_centres
+
+    x = np.asarray(configs, float)
+    x_rec = space.from_features(space.to_features(x, mean), mean)
+    err = np.linalg.norm(joint_centres(body, x_rec) - np.asarray(joints), axis=-1).mean(-1) * 1000.0
+    return float(np.nanmean(err[1:])) if len(err) > 1 else float("nan")

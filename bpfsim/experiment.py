@@ -35,6 +35,13 @@ File format
                                 #   repeated with each
     frames = 100                # optional: track only the first N frames
     pca_floor = true            # optional (default false): compute the sequence's PCA floor
+    subject_clips = ["cmu/16_16.amc"]   # optional: MoCap of the tracked person (not the tracked
+                                #   clips) for its mean pose (paths in the clip index, or
+                                #   "ACTIVITY=PATH"); default: the scene's [subject] reference_clips,
+                                #   else the subject's other indexed clips, else the population's mean
+
+    [sweep]                     # optional: leave-one-subject-out over subjects, the scene being a
+    subjects = "all"            #   template (bpfsim/sweep.py); each subject trained without
 
     [models]                    # optional; needed by hmm runs and pca_floor (default: train the
                                 #   default training set with seed 0)
@@ -46,8 +53,11 @@ File format
     tol = 0.01                  #   Baum-Welch tolerance (default 0.01)
     min_covar = 1e-4            #   covariance floor, rad^2 (default 1e-4)
     [models.activities]         #   optional: clips per activity (paths or globs); default
-    walk = ["cmu/35_01.amc"]    #     bpfsim.training.default_training_set() (walk: subjects 35 and
-    jog = ["cmu/35_17.amc"]     #     07, jog: 35); test subject 16 is refused
+    walk = ["cmu/35_01.amc"]    #     bpfsim.training.default_training_set(): every walk and jog
+    jog = ["cmu/35_17.amc"]     #     of the clip index but those of the tracked subject(s), who are
+                                #     refused
+    index_activities = ["walk"] #   or: the default set's activities (default ["walk", "jog"])
+    max_clips_per_subject = 4   #   and at most this many clips per subject and activity (index order)
 
     [figures]                   # optional
     error_every = 1             #   plot every N-th frame's error (the paper plots every 5th)
@@ -57,7 +67,9 @@ File format
 
     [[run]]                     # one or more
     label = "apf"               # required: distinct, letters/digits/._- ; names the run files
-    method = "apf"              # required: "apf" (31-D Gaussian dispersion) or "hmm" (activity models)
+    method = "apf"              # required: "apf" (31-D Gaussian dispersion), "hmm" (activity models)
+                                #   or "hybrid" (hmm layers, then full-space refinement layers)
+    refine_layers = 2           # optional, hybrid only: final layers that refine in the full space (default 2)
     particles = 20              # optional: particles per layer (default 40)
     layers = 5                  # optional: annealing layers (default 5)
     survival = 0.5              # optional: survival rate alpha in (0, 1) (default 0.5)
@@ -65,10 +77,14 @@ File format
                                 #   default the paper's edge + silhouette)
     noise_cov = "diagonal"      # optional: "full" (default) or "diagonal" dispersion covariance P
                                 #   (tracker.dynamics.noise_covariance)
+    subject_mean = "population" # optional: the tracked subject's mean pose: "auto" (default: clips
+                                #   if any, else the population's mean), "clips", "population",
+                                #   "adaptive" (population mean adapted online; bpfsim/training.py)
 
 Paths naming inputs (``scene``, ``sequence``, ``models.dir``, the clips of
 ``models.activities``) are relative to the experiment file, or absolute.
-When models exist (an hmm run, ``pca_floor``, or a ``[models]`` table), apf
+Training leaves out the tracked subject: every subject of the scene's clips
+(``[sweep]``: the swept subject).  When models exist (an hmm run, ``pca_floor``, or a ``[models]`` table), apf
 runs use their dispersion covariance ``P_full`` too, so both methods learn
 from the same clips; otherwise apf uses
 :func:`bpfsim.training.default_dispersion`.
@@ -77,15 +93,16 @@ Errors
 ------
 Every problem with the file raises ``ValueError`` starting with the file and
 naming the dotted key (runs count from 0): ``exp.toml: unknown key
-'run[1].partcles'``, ``exp.toml: run[0].method: must be 'apf' or 'hmm', got
+'run[1].partcles'``, ``exp.toml: run[0].method: must be one of ['apf', 'hmm', 'hybrid'], got
 'pf'``, ``exp.toml: scene: no such file 'walk.toml'``.
 
 Results
 -------
 Per run label, over the seeds: mean and sample standard deviation
 (``ddof = 1``; empty for one seed) of each seed's mean error (mm), pelvis-aligned error (mm), max error
-(mm), lost frames (error > 150 mm), activity accuracy (hmm runs) and frames/s
-(filter time only).  ``results.csv`` columns: ``label, method, particles,
+(mm), lost frames (error > 150 mm), activity accuracy (hmm runs; frames within
+``smooth_s`` -- 12 frames at 60 Hz -- of a label change left out), switch delay
+(s from a label change to the classifier's change) and frames/s (filter time only).  ``results.csv`` columns: ``label, method, particles,
 layers, survival, terms`` (joined by ``+``), ``noise_cov, seeds, n_seeds, complete``, then ``Q`` and ``Q_std`` for
 ``Q`` in ``mean_mm, pelvis_aligned_mm, max_mm, lost_frames, activity_accuracy, fps``; floats are
 written in full (``repr``).  ``results.json`` also holds every seed's summary.
@@ -119,7 +136,7 @@ __all__ = ["RunSpec", "ModelsSpec", "FiguresSpec", "Experiment", "ExperimentResu
            "write_figures"]
 
 _NAME_RE = re.compile(r"^[A-Za-z0-9_.\-]+$")
-METHODS = ("apf", "hmm")
+METHODS = ("apf", "hmm", "hybrid")
 
 
 # ------------------------------------------------------------------- spec
@@ -134,6 +151,8 @@ class RunSpec:
     survival: float = 0.5
     terms: tuple = DEFAULT_TERMS
     noise_cov: str = "full"
+    refine_layers: int = 2
+    subject_mean: str = "auto"
 
 
 @dataclass(frozen=True)
@@ -148,10 +167,14 @@ class ModelsSpec:
     tol: float = 1e-2
     min_covar: float = 1e-4
     activities: dict | None = None    # activity -> tuple of resolved path patterns
+    index_activities: tuple = ("walk", "jog")   # activities of the default (index-driven) training set
+    max_clips_per_subject: int | None = None    # default set: at most this many clips per subject and activity
 
     def training_settings(self) -> dict:
         """The settings that decide whether cached models can be reused (JSON-ready)."""
         d = {k: getattr(self, k) for k in ("seed", "eta", "states", "max_iter", "tol", "min_covar")}
+        d["index_activities"] = list(self.index_activities)
+        d["max_clips_per_subject"] = self.max_clips_per_subject
         d["activities"] = None if self.activities is None else {k: list(v) for k, v in self.activities.items()}
         return d
 
@@ -182,11 +205,15 @@ class Experiment:
     pca_floor: bool = False
     frames: int | None = None
     figures: FiguresSpec = field(default_factory=FiguresSpec)
+    subject_clips: tuple = ()          # reference clips of the tracked subject (resolved paths)
+    sweep: "object | None" = None      # bpfsim.sweep.SweepSpec: leave-one-subject-out over subjects
+    scene_text: str | None = None      # a generated scene (a sweep's), parsed as if it were ``scene``
+    hold_out: tuple | None = None      # subjects kept out of training (None: the scene's subjects)
 
     @property
     def needs_models(self) -> bool:
         """True when models are used: an hmm run, ``pca_floor`` or a ``[models]`` table."""
-        return self.models is not None or self.pca_floor or any(r.method == "hmm" for r in self.runs)
+        return self.models is not None or self.pca_floor or any(r.method in ("hmm", "hybrid") for r in self.runs)
 
 
 class _Table:
@@ -282,6 +309,7 @@ def parse_experiment(text: str, path, output: Path | None = None) -> Experiment:
         raise ValueError(f"{path}: not valid TOML: {exc}") from None
     top = _Table(path, "", raw)
     top.check_keys({"name", "scene", "sequence", "output", "seeds", "frames", "pca_floor", "models",
+                    "subject_clips", "sweep",
                     "figures", "run"})
     name = top.name("name")
     if ("scene" in raw) == ("sequence" in raw):
@@ -309,7 +337,8 @@ def parse_experiment(text: str, path, output: Path | None = None) -> Experiment:
     models = None
     if "models" in raw:
         t = _Table(path, "models", raw["models"])
-        t.check_keys({"dir", "seed", "eta", "states", "max_iter", "tol", "min_covar", "activities"})
+        t.check_keys({"dir", "seed", "eta", "states", "max_iter", "tol", "min_covar", "activities",
+                      "index_activities", "max_clips_per_subject"})
         d = t.get("dir", (str,))
         if d is not None:
             extra = sorted(set(raw["models"]) - {"dir"})
@@ -335,7 +364,17 @@ def parse_experiment(text: str, path, output: Path | None = None) -> Experiment:
                     if not isinstance(pats, list) or not pats or not all(isinstance(p, str) for p in pats):
                         raise a.error(act, f"must be a clip path or a list of them, got {pats!r}")
                     acts[act] = tuple(p if Path(p).is_absolute() else str(base / p) for p in pats)
-            models = ModelsSpec(seed=t.integer("seed", 0, lo=0), eta=t.integer("eta", 4, lo=1),
+            idx_acts = t.get("index_activities", (list,), ["walk", "jog"])
+            if not idx_acts or not all(isinstance(a, str) and _NAME_RE.match(a) for a in idx_acts):
+                raise t.error("index_activities", f"must be a non-empty list of activity names, got {idx_acts!r}")
+            if acts is not None and "index_activities" in raw["models"]:
+                raise t.error("index_activities", "cannot be combined with 'models.activities' (clips named "
+                                                  "explicitly are not taken from the index)")
+            cap = t.integer("max_clips_per_subject", None, lo=1)
+            if acts is not None and cap is not None:
+                raise t.error("max_clips_per_subject", "applies to the index's default set, not to "
+                                                       "'models.activities'")
+            models = ModelsSpec(index_activities=tuple(idx_acts), max_clips_per_subject=cap, seed=t.integer("seed", 0, lo=0), eta=t.integer("eta", 4, lo=1),
                                 states=t.integer("states", 30, lo=1), max_iter=t.integer("max_iter", 2000, lo=1),
                                 tol=t.number("tol", 1e-2, lo=0.0), min_covar=t.number("min_covar", 1e-4, lo=0.0),
                                 activities=acts)
@@ -360,14 +399,15 @@ def parse_experiment(text: str, path, output: Path | None = None) -> Experiment:
     runs, labels = [], set()
     for k, r in enumerate(runs_raw):
         t = _Table(path, f"run[{k}]", r)
-        t.check_keys({"label", "method", "particles", "layers", "survival", "terms", "noise_cov"})
+        t.check_keys({"label", "method", "particles", "layers", "survival", "terms", "noise_cov", "refine_layers",
+                      "subject_mean"})
         label = t.name("label")
         if label in labels:
             raise t.error("label", f"{label!r} is used by an earlier run; labels must be distinct")
         labels.add(label)
         method = t.get("method", (str,), required=True)
         if method not in METHODS:
-            raise t.error("method", f"must be 'apf' or 'hmm', got {method!r}")
+            raise t.error("method", f"must be one of {list(METHODS)}, got {method!r}")
         terms = t.get("terms", (list,), list(DEFAULT_TERMS))
         try:
             terms = check_terms(terms) if all(isinstance(v, str) for v in terms) else None
@@ -379,15 +419,54 @@ def parse_experiment(text: str, path, output: Path | None = None) -> Experiment:
         noise_cov = t.get("noise_cov", (str,), "full")
         if noise_cov not in NOISE_COVS:
             raise t.error("noise_cov", f"must be one of {list(NOISE_COVS)}, got {noise_cov!r}")
+        layers = t.integer("layers", 5, lo=1)
+        if "refine_layers" in t.data and method != "hybrid":
+            raise t.error("refine_layers", f"applies to method 'hybrid' only, not {method!r}")
+        refine = t.integer("refine_layers", 2, lo=1)
+        if method == "hybrid" and refine >= layers:
+            raise t.error("refine_layers", f"must be less than layers ({layers}), got {refine}")
         runs.append(RunSpec(label=label, method=method, particles=t.integer("particles", 40, lo=1),
-                            layers=t.integer("layers", 5, lo=1), survival=t.number("survival", 0.5, lo=0.0, hi=1.0),
-                            terms=terms, noise_cov=noise_cov))
+                            layers=layers, survival=t.number("survival", 0.5, lo=0.0, hi=1.0),
+                            terms=terms, noise_cov=noise_cov, refine_layers=refine,
+                            subject_mean=_subject_mean(t)))
     unknown = sorted(set(figures.runs or ()) - labels)
     if unknown:
         raise ValueError(f"{path}: figures.runs: no [[run]] is labelled {unknown[0]!r} "
                          f"(labels: {', '.join(sorted(labels))})")
+    refs = top.get("subject_clips", (list,), [])
+    if not all(isinstance(r, str) and r for r in refs):
+        raise top.error("subject_clips", f"must be a list of clip paths (or ACTIVITY=PATH), got {refs!r}")
+    subject_clips = []
+    for k, r in enumerate(refs):
+        act, rel = r.split("=", 1) if "=" in r and not (base / r).is_file() else ("", r)
+        p = Path(rel) if Path(rel).is_absolute() else base / rel
+        if not p.is_file():
+            raise ValueError(f"{path}: subject_clips[{k}]: no such file {rel!r}")
+        subject_clips.append(f"{act}={p}" if act else str(p))
+    sweep = None
+    if "sweep" in raw:
+        from bpfsim.sweep import parse_sweep
+
+        if scene is None:
+            raise top.error("sweep", "needs a 'scene' (the template whose clips are replaced per subject)")
+        if subject_clips:
+            raise top.error("subject_clips", "cannot be combined with [sweep] (the tracked subject changes)")
+        if models is not None and models.dir is not None:
+            raise ValueError(f"{path}: models.dir: cannot be combined with [sweep] (each subject's models are "
+                             "trained without it)")
+        sweep = parse_sweep(_Table(path, "sweep", raw["sweep"]), scene)
     return Experiment(path=path, name=name, output=out_dir, seeds=tuple(seeds), runs=tuple(runs), scene=scene,
+                      subject_clips=tuple(subject_clips), sweep=sweep,
                       sequence=sequence, models=models, pca_floor=floor, frames=frames, figures=figures)
+
+
+def _subject_mean(t: "_Table") -> str:
+    from bpfsim.training import SUBJECT_MEAN_MODES
+
+    v = t.get("subject_mean", (str,), "auto")
+    if v not in SUBJECT_MEAN_MODES:
+        raise t.error("subject_mean", f"must be one of {list(SUBJECT_MEAN_MODES)}, got {v!r}")
+    return v
 
 
 # ------------------------------------------------------------------- helpers
@@ -417,8 +496,8 @@ def ensure_sequence(exp: Experiment, fresh: bool = False, progress: bool = True)
     if exp.sequence is not None:
         _say(progress, f"[sequence] {exp.sequence} (given)")
         return exp.sequence, read_sequence(exp.sequence)
-    scene_text = exp.scene.read_text()
-    out = exp.output / f"{exp.scene.stem}.mcap"
+    scene_text = exp.scene.read_text() if exp.scene_text is None else exp.scene_text
+    out = exp.output / f"{exp.scene.stem if exp.scene_text is None else exp.name}.mcap"
     if not fresh and out.is_file() and out.stat().st_mtime > exp.scene.stat().st_mtime:
         seq = read_sequence(out)
         if seq.scene_toml == scene_text:
@@ -426,10 +505,11 @@ def ensure_sequence(exp: Experiment, fresh: bool = False, progress: bool = True)
             return out, seq
         _say(progress, f"[sequence] {out} was rendered from another version of {exp.scene}; rendering again")
     from bpfsim.generate import GenerateStats, generate
-    from bpfsim.scene import load_scene
+    from bpfsim.scene import load_scene, parse_scene
 
-    spec = load_scene(exp.scene)
-    _say(progress, f"[sequence] rendering {exp.scene} -> {out}")
+    spec = load_scene(exp.scene) if exp.scene_text is None else parse_scene(exp.scene_text, exp.scene)
+    _say(progress, f"[sequence] rendering {exp.scene}{' (generated for ' + exp.name + ')' if exp.scene_text else ''} "
+                   f"-> {out}")
     stats = GenerateStats()
     generate(spec, out, progress=progress, stats=stats)
     _say(progress, f"[sequence] {stats.frames} frames x {stats.cameras} cameras in "
@@ -437,12 +517,46 @@ def ensure_sequence(exp: Experiment, fresh: bool = False, progress: bool = True)
     return out, read_sequence(out)
 
 
-def _training_clips(spec: ModelsSpec) -> dict:
-    from bpfsim.training import default_training_set, expand_clip_patterns
+def held_out_subjects(exp: Experiment) -> tuple:
+    """Subjects kept out of training: ``exp.hold_out``, else the subjects of the scene's clips
+    (by the clip index, else the file name), else :data:`bpfsim.training.TEST_SUBJECTS`."""
+    from bpfsim.training import TEST_SUBJECTS, clip_subject
 
+    if exp.hold_out is not None:
+        return tuple(exp.hold_out)
+    if exp.scene is not None:
+        from bpfsim.scene import load_scene, parse_scene
+
+        spec = load_scene(exp.scene) if exp.scene_text is None else parse_scene(exp.scene_text, exp.scene)
+        return tuple(dict.fromkeys(clip_subject(c.path) for c in spec.clips))
+    return TEST_SUBJECTS
+
+
+def _training_clips(spec: ModelsSpec, hold_out=None, drop: bool = False) -> dict:
+    """Clips per activity: the named ones, or the index's default set without the held-out
+    subjects.  ``drop``: leave named clips of a held-out subject out (a sweep) instead of
+    letting training refuse them."""
+    from bpfsim.training import TEST_SUBJECTS, clip_subject, default_training_set, expand_clip_patterns
+
+    hold_out = TEST_SUBJECTS if hold_out is None else tuple(hold_out)
     if spec.activities is None:
-        return default_training_set()
-    return {act: expand_clip_patterns(p) for act, p in spec.activities.items()}
+        sets = default_training_set(exclude_subjects=hold_out, activities=spec.index_activities)
+        if spec.max_clips_per_subject is not None:
+            for act, ps in sets.items():
+                kept, seen = [], {}
+                for p in ps:
+                    who = clip_subject(p)
+                    seen[who] = seen.get(who, 0) + 1
+                    if seen[who] <= spec.max_clips_per_subject:
+                        kept.append(p)
+                sets[act] = kept
+        return sets
+    out = {}
+    for act, p in spec.activities.items():
+        kept = [c for c in expand_clip_patterns(p) if not drop or clip_subject(c) not in hold_out]
+        if kept:
+            out[act] = kept
+    return out
 
 
 def ensure_models(exp: Experiment, fresh: bool = False, progress: bool = True) -> Path | None:
@@ -461,8 +575,10 @@ def ensure_models(exp: Experiment, fresh: bool = False, progress: bool = True) -
     from bpfsim.training import clip_name, load_training_clip, train_activity_models
 
     out = exp.output / "models"
-    paths = _training_clips(spec)
+    hold_out = held_out_subjects(exp)
+    paths = _training_clips(spec, hold_out, drop=exp.hold_out is not None)
     settings = spec.training_settings()
+    settings["hold_out"] = list(hold_out)
     settings["clips"] = {a: [clip_name(p) for p in ps] for a, ps in paths.items()}
     man = out / "manifest.json"
     if not fresh and man.is_file():
@@ -495,7 +611,7 @@ def ensure_models(exp: Experiment, fresh: bool = False, progress: bool = True) -
     try:
         models = train_activity_models(clips, eta=spec.eta, n_states=spec.states, random_state=spec.seed,
                                        n_iter=spec.max_iter, tol=spec.tol, min_covar=spec.min_covar,
-                                       callback=callback)
+                                       exclude_subjects=hold_out, callback=callback)
     finally:
         for b in bars.values():
             b.close()
@@ -511,13 +627,13 @@ def ensure_models(exp: Experiment, fresh: bool = False, progress: bool = True) -
     return out
 
 
-def pca_floor(sequence, models, frames: int | None = None) -> float:
+def pca_floor(sequence, models, frames: int | None = None, subject_clips=()) -> float:
     """The PCA floor of a sequence: the error (mm) left by the activity space alone.
 
     Every ground-truth configuration (31-D) is projected to the features
-    ``z = (omega', f)`` (9 + eta) with the held-out subject mean
-    (:func:`bpfsim.training.held_out_subject_mean`, from the subject's clips
-    other than the tracked ones) and mapped back; the floor is the mean over
+    ``z = (omega', f)`` (9 + eta) with the tracked subject's mean
+    (:func:`bpfsim.bounds.subject_space`: ``subject_clips``, the scene's reference
+    clips, the subject's other indexed clips, else the training population's mean) and mapped back; the floor is the mean over
     frames ``1..F-1`` (as :func:`bpfsim.runlog.summarise`) of the mean
     joint-centre distance to ``sequence.gt_joints``.  No tracker using the
     space can, on average, do better than this.
@@ -532,7 +648,7 @@ def pca_floor(sequence, models, frames: int | None = None) -> float:
     from bpfsim.bounds import subject_space
     from tracker.body import joint_centres
 
-    space, mean = subject_space(sequence, models)
+    space, mean = subject_space(sequence, models, subject_clips)
     n = sequence.n_frames if frames is None else min(frames, sequence.n_frames)
     x = np.asarray(sequence.gt_config[:n], float)
     x_rec = space.from_features(space.to_features(x, mean), mean)
@@ -541,7 +657,7 @@ def pca_floor(sequence, models, frames: int | None = None) -> float:
 
 
 # ------------------------------------------------------------------- results
-_QUANTITIES = ("mean_mm", "pelvis_aligned_mm", "max_mm", "lost_frames", "activity_accuracy", "fps")
+_QUANTITIES = ("mean_mm", "pelvis_aligned_mm", "max_mm", "lost_frames", "activity_accuracy", "switch_delay_s", "fps")
 
 
 def _mean_std(values) -> tuple[float, float]:
@@ -605,8 +721,9 @@ def results_markdown(exp: Experiment, rows: list[dict], summaries: dict, floor: 
               "Errors: mean distance over the 15 joint centres, frames 1.. (frame 0 is the "
               "ground-truth start); lost: error > 150 mm; frames/s: filter time only.", "",
               "| run | method | particles x layers | weighting terms | P | seeds | mean error (mm) "
-              "| pelvis-aligned (mm) | max error (mm) | lost frames | activity accuracy (%) | frames/s |",
-              "|---|---|---|---|---|---|---|---|---|---|---|---|"]
+              "| pelvis-aligned (mm) | max error (mm) | lost frames | activity accuracy (%) | switch delay (s) "
+              "| frames/s |",
+              "|---|---|---|---|---|---|---|---|---|---|---|---|---|"]
     for r in rows:
         lines.append(f"| {r['label']} | {r['method']} | {r['particles']} x {r['layers']} | {r['terms']} | {r['noise_cov']} "
                      f"| {r['n_seeds']} "
@@ -615,6 +732,7 @@ def results_markdown(exp: Experiment, rows: list[dict], summaries: dict, floor: 
                      f"| {_pm(r['max_mm'], r['max_mm_std'], '.1f')} "
                      f"| {_pm(r['lost_frames'], r['lost_frames_std'], '.1f')} "
                      f"| {_pm(r['activity_accuracy'], r['activity_accuracy_std'], '.1f', 100.0)} "
+                     f"| {_pm(r['switch_delay_s'], r['switch_delay_s_std'], '.2f')} "
                      f"| {_pm(r['fps'], r['fps_std'], '.1f')} |")
     if floor is not None:
         lines += ["", f"PCA floor of the sequence (ground truth through the activity space): {floor:.1f} mm."]
@@ -713,6 +831,10 @@ def run_experiment(exp: Experiment, fresh: bool = False, progress: bool = True,
     from bpfsim.runlog import read_run, summarise
     from bpfsim.tracking import RunConfig
 
+    if exp.sweep is not None:
+        from bpfsim.sweep import run_sweep
+
+        return run_sweep(exp, fresh=fresh, progress=progress, figures=figures)
     exp.output.mkdir(parents=True, exist_ok=True)
     _step(progress, "sequence", "the frames to track")
     seq_path, seq = ensure_sequence(exp, fresh, progress)
@@ -723,7 +845,7 @@ def run_experiment(exp: Experiment, fresh: bool = False, progress: bool = True,
     floor = None
     _step(progress, "floor", "PCA floor of the ground truth" if exp.pca_floor else "not asked for")
     if exp.pca_floor:
-        floor = pca_floor(seq, models_dir, frames=n)
+        floor = pca_floor(seq, models_dir, frames=n, subject_clips=exp.subject_clips)
         _say(progress, f"[floor] PCA floor of {seq_path.name}: {floor:.1f} mm")
 
     run_files: dict = {}
@@ -735,7 +857,8 @@ def run_experiment(exp: Experiment, fresh: bool = False, progress: bool = True,
         run_files.setdefault(r.label, {})[seed] = out
         config = RunConfig(method=r.method, particles=r.particles, layers=r.layers, survival=r.survival,
                            seed=seed, models=str(models_dir) if models_dir else None, terms=r.terms,
-                           noise_cov=r.noise_cov)
+                           noise_cov=r.noise_cov, refine_layers=r.refine_layers, subject_mean=r.subject_mean,
+                           subject_clips=exp.subject_clips)
         head = f"[track {k}/{len(jobs)}] {r.label} ({r.method} {r.particles}x{r.layers}) seed {seed}"
         if not fresh and _reusable(out, asdict(config), seq_path, n, newer):
             _say(progress, f"{head}: reusing {out}")
@@ -780,7 +903,7 @@ def write_figures(exp: Experiment, logs: dict, sequence, floor: float | None = N
     figs = [error_figure(first, d / "error.png", every=exp.figures.error_every, pca_floor=floor,
                          title=f"{exp.name}: error per frame (seed {seed})")]
     for r in exp.runs:
-        if r.method == "hmm" and r.label in first:
+        if r.method in ("hmm", "hybrid") and r.label in first:
             figs.append(share_figure(first[r.label], d / f"share-{r.label}.png",
                                      title=f"{exp.name}: particles per activity model, {r.label} (seed {seed})"))
     figs.append(overlay_figure(sequence, first, d / "overlay.png", cameras=exp.figures.cameras,

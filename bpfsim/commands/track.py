@@ -28,6 +28,16 @@ def add_parser(sub) -> None:
     p.add_argument("--noise-cov", choices=["full", "diagonal"], default="full",
                    help="dispersion covariance P: the full estimated matrix (default), or its diagonal "
                         "(independent noise per degree of freedom, as PARSEC bodytrack)")
+    p.add_argument("--subject-clips", nargs="+", default=None, metavar="CLIP",
+                   help="MoCap clips of the tracked person (not the tracked ones) for its mean pose; paths "
+                        "listed in their folder's index.toml, or ACTIVITY=PATH (default: the scene's "
+                        "[subject] reference_clips, else the subject's other indexed clips, else the "
+                        "training population's mean)")
+    p.add_argument("--subject-mean", choices=["auto", "clips", "population", "adaptive"], default="auto",
+                   help="where the tracked subject's mean pose comes from: auto (clips if any, else the "
+                        "population's mean; default), clips (an error without clips), population (the "
+                        "training population's mean), adaptive (the population's mean, adapted online from "
+                        "the tracker's estimates)")
     p.add_argument("--seed", type=int, default=None, help="random seed (drawn and recorded if omitted)")
     p.add_argument("--frames", type=int, default=None, help="track only the first N frames")
     p.add_argument("-o", "--output", type=Path, required=True, help="run MCAP to write")
@@ -38,7 +48,8 @@ def add_parser(sub) -> None:
 def run_tracking(sequence_path: Path, output: Path, method: str = "apf", models: Path | None = None,
                  particles: int = 40, layers: int = 5, survival: float = 0.5, seed: int | None = None,
                  frames: int | None = None, quiet: bool = True, sequence=None, config=None,
-                 terms=None, noise_cov: str = "full", refine_layers: int = 2) -> dict:
+                 terms=None, noise_cov: str = "full", refine_layers: int = 2, subject_clips=(),
+                 subject_mean: str = "auto") -> dict:
     """Load -> track -> write; returns the run summary.
 
     ``sequence`` reuses a loaded sequence; ``config`` (a RunConfig) replaces
@@ -58,6 +69,7 @@ def run_tracking(sequence_path: Path, output: Path, method: str = "apf", models:
             seed = int(np.random.SeedSequence().entropy % (2**31))
         config = RunConfig(method=method, particles=particles, layers=layers, survival=survival, seed=seed,
                            models=str(models) if models else None, noise_cov=noise_cov,
+                           subject_clips=tuple(str(c) for c in subject_clips or ()), subject_mean=subject_mean,
                            refine_layers=refine_layers,
                            terms=DEFAULT_TERMS if terms is None else terms)
     method, particles, layers, models = config.method, config.particles, config.layers, config.models
@@ -94,6 +106,7 @@ def run(args) -> int:
     summary = run_tracking(args.sequence, args.output, args.method, args.models, args.particles,
                            args.layers, args.survival, args.seed, args.frames, quiet=args.quiet,
                            terms=None if args.terms is None else [t.strip() for t in args.terms.split(",") if t.strip()],
-                           noise_cov=args.noise_cov, refine_layers=args.refine_layers)
+                           noise_cov=args.noise_cov, refine_layers=args.refine_layers,
+                           subject_clips=args.subject_clips or (), subject_mean=args.subject_mean)
     print(json.dumps(summary))
     return 0

@@ -7,8 +7,9 @@ write (``MODELS_DIR``: ``.npz`` files and ``manifest.json``; see
 
 ``CLIPS`` are AMC/BVH paths or quoted globs (``'scenes/cmu/35_0*.amc'``);
 several may follow one ``--activity NAME=``.  Without ``--activity`` the
-default training set of :func:`bpfsim.training.default_training_set` is used
-(walk: subjects 35 and 07; jog: subject 35).  Clips of a test subject
+default training set of :func:`bpfsim.training.default_training_set` is used:
+every walk and jog clip listed in the clip index (``scenes/cmu/index.toml``)
+of every subject except the test subjects.  Clips of a test subject
 (``--test-subjects``, subject 16 by default) are refused.
 """
 
@@ -34,7 +35,8 @@ def add_parser(sub) -> None:
     p.add_argument("--tol", type=float, default=1e-2, help="stop when the total log-likelihood gains less")
     p.add_argument("--min-covar", type=float, default=1e-4, help="floor on covariance eigenvalues, rad^2")
     p.add_argument("--test-subjects", default="16",
-                   help="comma-separated subjects that must not be trained on ('' for none)")
+                   help="comma-separated subjects that must not be trained on ('' for none); the default "
+                        "training set is every other indexed subject")
     p.add_argument("--every", type=int, default=10, help="report every N-th Baum-Welch iteration")
     p.add_argument("--quiet", action="store_true", help="no progress report")
     p.set_defaults(func=run)
@@ -67,9 +69,10 @@ def load_step(args) -> dict:
 
     if args.activity:
         paths = {a: expand_clip_patterns(p) for a, p in parse_activities(args.activity).items()}
-    else:
-        paths = default_training_set(args.scenes if args.scenes is not None else DEFAULT_SCENES)
     test = {s.strip() for s in args.test_subjects.split(",") if s.strip()}
+    if not args.activity:
+        paths = default_training_set(args.scenes if args.scenes is not None else DEFAULT_SCENES,
+                                     exclude_subjects=tuple(test))
     clips = {}
     for act, ps in paths.items():
         if not ps:
