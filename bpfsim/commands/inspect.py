@@ -73,7 +73,12 @@ def run(args) -> int:
         return 0
     cfg = log.run.get("config", {})
     print(f"run          {args.run}" + ("" if log.complete else "   ** INCOMPLETE: the run did not finish **"))
-    print(f"method       {cfg.get('method')}  {cfg.get('particles')} particles x {cfg.get('layers')} layers, seed {cfg.get('seed')}")
+    budget = (f"  {cfg['particles']} particles x {cfg['layers']} layers"
+              if cfg.get("particles") is not None and cfg.get("layers") is not None else "")
+    if cfg.get("method") == "hybrid" and budget:
+        budget += f" (last {cfg.get('refine_layers')} in the full space)"
+    seed = f", seed {cfg['seed']}" if cfg.get("seed") is not None else ""
+    print(f"method       {cfg.get('method')}{budget}{seed}")
     print(f"frames       {s['frames']}")
     print(f"error        mean {s['mean_mm']:.1f} mm, median {s['median_mm']:.1f} mm, max {s['max_mm']:.1f} mm")
     if "pelvis_aligned_mm" in s:
