@@ -86,6 +86,7 @@ __all__ = [
     "held_out_subject_mean",
     "tracked_subject_mean",
     "default_dispersion",
+    "save_models",
 ]
 
 #: training and tracking frame rate, Hz
@@ -269,6 +270,10 @@ def subject_clips(subject: str, scenes_dir=DEFAULT_SCENES, activities=TRAIN_ACTI
             if e.name not in excl]
 
 
+#: configurations of reference clips already fitted in this process: (path, mtime, fps) -> (F, 31)
+_CONFIGS: dict = {}
+
+
 def _parse_reference(ref) -> tuple[Path, str | None]:
     """``"walk=path"`` or ``("path", "walk")`` or a path -> (path, activity or None)."""
     if isinstance(ref, (tuple, list)):
@@ -307,7 +312,10 @@ def reference_mean(space, clips, fps: float = TRAIN_FPS) -> np.ndarray:
         if act is None:
             raise ValueError(f"reference clip {path}: not in its folder's clip index, so its activity is "
                              "unknown; name it as ACTIVITY=PATH (e.g. walk=my_walk.bvh)")
-        configs.append(clip_configurations(load_training_clip(path, fps)))
+        key = (str(path.resolve()), path.stat().st_mtime_ns, float(fps))
+        if key not in _CONFIGS:      # a sweep asks for the same clips once per run: fit each once
+            _CONFIGS[key] = clip_configurations(load_training_clip(path, fps))
+        configs.append(_CONFIGS[key])
         acts.append(act)
     if tuple(space.reference_) == ("all",):      # a space saved before reference activities: pool frames
         acts = ["all"] * len(acts)
@@ -487,3 +495,57 @@ def cached_array(name: str, inputs, settings: str, compute: Callable[[], np.ndar
     except OSError:
         pass
     return value
+
+
+def save_models(models: ActivityModels, directory, force: bool = False) -> Path:
+    """Save activity models so that a reader never sees a half-written or mixed set.
+
+    The models are written into a new temporary folder beside ``directory``
+    (``.NAME.partial-*``) and only then swapped in: the old folder, if any,
+    is renamed aside, the new one renamed into place, and the old one
+    removed.  An error or a kill during the save leaves the previous folder
+    untouched (the temporary one is removed on an error; after a kill it is
+    a hidden ``.partial`` folder, never mistaken for the models).
+
+    Parameters
+    ----------
+    models : tracker.activity.ActivityModels
+    directory : path-like
+        The model folder to (re)place.
+    force : bool
+        Replace an existing folder; without it an existing folder is refused.
+
+    Returns
+    -------
+    pathlib.Path
+        ``directory``.
+    """
+    import shutil
+    import tempfile
+
+    from bpfsim.errors import InputError
+
+    d = Path(directory)
+    if d.exists() and not force:
+        raise InputError(f"{d}: exists; pass --force to replace it")
+    if d.exists() and not (d / "manifest.json").is_file():
+        raise InputError(f"{d}: exists and is not an activity-model folder (no manifest.json); refusing to "
+                         "replace it")
+    d.parent.mkdir(parents=True, exist_ok=True)
+    tmp = Path(tempfile.mkdtemp(dir=d.parent, prefix=f".{d.name}.partial-"))
+    old = None
+    try:
+        models.save(tmp)
+        if d.exists():
+            old = Path(tempfile.mkdtemp(dir=d.parent, prefix=f".{d.name}.old-"))
+            os.rmdir(old)
+            os.replace(d, old)
+        os.replace(tmp, d)
+    except BaseException:
+        if old is not None and old.exists() and not d.exists():
+            os.replace(old, d)             # put the previous models back
+        shutil.rmtree(tmp, ignore_errors=True)
+        raise
+    if old is not None:
+        shutil.rmtree(old, ignore_errors=True)
+    return d
