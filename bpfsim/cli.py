@@ -5,13 +5,26 @@ arguments and sets ``func``) and does its work in named steps (load ->
 compute -> write).  ``main(argv)`` returns the exit status; user errors
 (bad files, bad options) print ``bpfsim: error: ...`` and return 2, never a
 traceback.
+
+Outputs: every command that writes a file or folder checks it first with
+:func:`check_output` (registered with :func:`add_force`): an output that
+exists is refused unless ``--force`` is given, an output that is one of the
+command's inputs is always refused, and so is an output whose folder path
+runs through a file.  Outputs are written under a temporary name and renamed
+when complete, so a failed or killed command leaves the previous output as
+it was.  A closed pipe (``bpfsim inspect X | head``) ends quietly; JSON on
+stdout never holds NaN (:func:`print_json`).
 """
 
 from __future__ import annotations
 
 import argparse
 import importlib
+import json
+import math
+import os
 import sys
+from pathlib import Path
 
 #: sub-command name -> module under bpfsim.commands (each registers its own name)
 COMMANDS = {
@@ -47,6 +60,73 @@ def int_at_least(low: int, what: str = "an integer"):
     return parse
 
 
+def add_force(p) -> None:
+    """Register ``--force`` (replace an existing output) on a sub-command parser."""
+    p.add_argument("--force", action="store_true", help="replace an existing output")
+
+
+def _same_file(a: Path, b: Path) -> bool:
+    try:
+        return a.resolve() == b.resolve() or (a.exists() and b.exists() and os.path.samefile(a, b))
+    except OSError:
+        return False
+
+
+def check_output(output, inputs=(), force: bool = False, what: str = "output") -> Path:
+    """Refuse an output that would destroy an input or, without ``force``, an existing file.
+
+    Parameters
+    ----------
+    output : path-like
+        The file or folder the command will write.
+    inputs : iterable of path-like
+        Files and folders the command reads; the output may be none of them,
+        nor a folder holding one of them.
+    force : bool
+        Replace an existing output.
+    what : str
+        What the output is, for the message ("run file", "model folder").
+
+    Raises
+    ------
+    UserError
+        With the reason; nothing has been written.
+    """
+    out = Path(output)
+    for src in inputs:
+        if src is None:
+            continue
+        src = Path(src)
+        if _same_file(out, src):
+            raise UserError(f"{out}: the {what} is the input {src}; refusing to overwrite it (choose another -o)")
+        try:
+            if src.resolve().is_relative_to(out.resolve()) and out.is_dir():
+                raise UserError(f"{out}: the {what} folder holds the input {src}; refusing to overwrite it")
+        except OSError:
+            pass
+    for parent in out.absolute().parents:
+        if parent.exists():
+            if not parent.is_dir():
+                raise UserError(f"{out}: cannot write the {what}: {parent} is a file, not a folder")
+            break
+    if out.exists() and not force:
+        raise UserError(f"{out}: exists; pass --force to replace it")
+    return out
+
+
+def print_json(obj) -> None:
+    """Print ``obj`` as one line of JSON, non-finite floats as null (JSON has no NaN)."""
+    def clean(v):
+        if isinstance(v, float):
+            return v if math.isfinite(v) else None
+        if isinstance(v, dict):
+            return {k: clean(x) for k, x in v.items()}
+        if isinstance(v, (list, tuple)):
+            return [clean(x) for x in v]
+        return v
+    print(json.dumps(clean(obj), allow_nan=False))
+
+
 def build_parser() -> argparse.ArgumentParser:
     parser = argparse.ArgumentParser(
         prog="bpfsim",
@@ -62,10 +142,25 @@ def main(argv: list[str] | None = None) -> int:
     parser = build_parser()
     args = parser.parse_args(argv)
     try:
-        return int(args.func(args) or 0)
-    except (UserError, ValueError, FileNotFoundError, IsADirectoryError, PermissionError) as exc:
-        # ValueError covers MocapError, scene and calibration errors, which name file and line.
+        code = int(args.func(args) or 0)
+        sys.stdout.flush()
+        return code
+    except BrokenPipeError:
+        # the reader of our stdout went away (``| head``): stop quietly, as cat does
+        try:
+            devnull = os.open(os.devnull, os.O_WRONLY)
+            os.dup2(devnull, sys.stdout.fileno())
+        except (OSError, ValueError):
+            pass
+        return 141
+    except (UserError, ValueError, FileNotFoundError, IsADirectoryError, NotADirectoryError, FileExistsError,
+            PermissionError) as exc:
+        # ValueError covers bpfsim.errors.InputError (MocapError, scene, calibration, model and MCAP errors),
+        # which name the file and the line, frame or key.
         print(f"bpfsim: error: {exc}", file=sys.stderr)
+        return 2
+    except MemoryError:
+        print("bpfsim: error: out of memory (a size or count in the input is too large)", file=sys.stderr)
         return 2
     except KeyboardInterrupt:
         print("bpfsim: interrupted", file=sys.stderr)

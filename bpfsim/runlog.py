@@ -41,6 +41,23 @@ Foxglove protobuf schemas.
 The file is written in small chunks and flushed every frame, so a crashed or
 killed run is readable up to its last complete chunk; :func:`read_run` reports
 such a file as incomplete.
+
+Honesty: partial files, completeness, damage
+--------------------------------------------
+:class:`RunWriter` streams into ``NAME.partial`` beside the destination and
+renames it to ``NAME`` only in :meth:`RunWriter.close`, after ``run_end`` and
+the MCAP summary are written; a killed run therefore leaves any previous
+``NAME`` untouched and its frames in ``NAME.partial`` (which ``inspect`` reads
+and calls incomplete).  ``run_end`` records the number of frames written.
+
+:func:`read_run` calls a run **complete** only when the MCAP footer was
+reached with every chunk and data-section CRC matching, ``run_end`` is
+present, and the frames it counts are all there, in order (frame ``k`` is
+the ``k``-th message) and valid (finite error, 15 x 3 finite joints, ...).
+Anything else is reported, not hidden: ``RunLog.damage`` says what is wrong
+and ``RunLog.frames`` holds the frames recovered before it.  A file with no
+readable ``run`` record, or whose frames cannot be trusted from the start,
+raises :class:`bpfsim.errors.InputError` naming the file.
 """
 
 from __future__ import annotations
@@ -51,10 +68,11 @@ from pathlib import Path
 import numpy as np
 
 from bpfsim import __version__
+from bpfsim.errors import InputError, wrap
 from bpfsim.mcapio import McapOut, read_mcap
 from tracker import body as B
 
-__all__ = ["RunWriter", "RunLog", "read_run", "summarise", "joint_errors", "joints_cloud", "cloud_points", "copy_static"]
+__all__ = ["RunWriter", "RunLog", "read_run", "partial_path", "TIMING_FIELDS", "same_run", "summarise", "joint_errors", "joints_cloud", "cloud_points", "copy_static"]
 
 FRAME_SCHEMA = {
     "type": "object",
@@ -79,6 +97,9 @@ FRAME_SCHEMA = {
 
 TRUTH_RGBA = (0.2, 0.8, 0.3, 0.5)
 ESTIMATE_RGBA = (1.0, 0.55, 0.1, 0.8)
+
+#: per-frame fields that measure time, not tracking: they differ between identical runs
+TIMING_FIELDS = ("seconds",)
 
 #: topics copied verbatim from the sequence file (``/cam{i}/calibration`` for every camera, and ``/tf``)
 STATIC_TOPICS = ("/tf",)
@@ -215,7 +236,10 @@ class RunWriter:
         self.truth_joints = np.asarray(sequence.gt_joints)
         cfg = asdict(config) if is_dataclass(config) else dict(config)
         seq_file = getattr(sequence, "path", None) or sequence_path
-        self.out = McapOut(path, atomic=False, chunk_size=32 * 1024)
+        self.path = Path(path)
+        self.partial = partial_path(self.path)
+        self.n_frames = 0
+        self.out = McapOut(self.partial, atomic=False, chunk_size=32 * 1024)
         try:
             self.out.metadata("run", {"config": cfg, "seed": cfg.get("seed"),
                                       "software": f"bpf {__version__}", "sequence": str(sequence_path or seq_file),
@@ -229,7 +253,7 @@ class RunWriter:
             self._scene = self.out.proto_channel("/run/scene", SceneUpdate)
         except BaseException:
             self.out.abort()
-            Path(path).unlink(missing_ok=True)
+            self.partial.unlink(missing_ok=True)
             raise
         self._SceneUpdate = SceneUpdate
 
@@ -261,13 +285,49 @@ class RunWriter:
             upd.entities.append(cone_scene(self.body, est, "estimate", ESTIMATE_RGBA, t_ns))
         self.out.write_proto(self._scene, t_ns, upd)
         self.out.flush()
+        self.n_frames += 1
 
     def close(self, summary: dict) -> None:
-        self.out.metadata("run_end", {"summary": summary, "complete": True})
+        """Write ``run_end`` (the summary and the frame count), finish the file and give it its name."""
+        import os
+
+        self.out.metadata("run_end", {"summary": _finite(summary), "complete": True, "frames": self.n_frames})
         self.out.close()
+        os.replace(self.partial, self.path)
+
+    def stop(self) -> Path | None:
+        """End a run that did not finish: finish the partial file (readable, incomplete) and return its path.
+
+        A run that wrote no frame leaves nothing (returns None); any previous file at the destination is
+        never touched.
+        """
+        if self.n_frames == 0:
+            self.abort()
+            return None
+        self.out.close()
+        return self.partial
 
     def abort(self) -> None:
+        """Stop and delete the partial file."""
         self.out.abort()
+        self.partial.unlink(missing_ok=True)
+
+
+def partial_path(path) -> Path:
+    """Where a run file is streamed until it is complete: ``NAME.partial`` beside ``NAME``."""
+    path = Path(path)
+    return path.with_name(path.name + ".partial")
+
+
+def _finite(obj):
+    """``obj`` with every non-finite float replaced by None (JSON has no NaN)."""
+    if isinstance(obj, float):
+        return obj if np.isfinite(obj) else None
+    if isinstance(obj, dict):
+        return {k: _finite(v) for k, v in obj.items()}
+    if isinstance(obj, (list, tuple)):
+        return [_finite(v) for v in obj]
+    return obj
 
 
 @dataclass
@@ -281,9 +341,13 @@ class RunLog:
     frames : list of dict
         The ``/run/frame`` messages in order.
     complete : bool
-        The run finished (``run_end`` present and the file closed properly).
+        The run finished and the file is whole: ``run_end`` present, every CRC
+        matching, and every frame it counts present and valid.
     summary_written : dict or None
         The summary the tracker wrote at the end.
+    damage : str
+        Empty for a complete file; otherwise why it is not (cut short, a CRC
+        mismatch, a missing or invalid frame), naming the frame where known.
     """
 
     path: str
@@ -293,22 +357,106 @@ class RunLog:
     summary_written: dict | None
     body: dict | None = None
     cameras: list | None = None
+    damage: str = ""
 
     def array(self, key: str) -> np.ndarray:
         return np.array([f[key] for f in self.frames], dtype=float)
 
 
 def read_run(path, scene: bool = False) -> RunLog:
-    """Read a run file; set ``scene`` to also decode the 3-D scene messages."""
+    """Read a run file; set ``scene`` to also decode the 3-D scene messages.
+
+    Raises
+    ------
+    FileNotFoundError
+        No such file.
+    bpfsim.errors.InputError
+        Not an MCAP run file, or its ``run`` record is unreadable.  A file
+        that is only cut short or damaged later is returned, with
+        ``complete`` False and ``damage`` saying why.
+    """
+    path = Path(path)
+    if not path.is_file():
+        raise FileNotFoundError(f"{path}: no such run file")
     topics = {"/run/frame"} | ({"/run/scene"} if scene else set())
-    c = read_mcap(path, topics=topics)
-    if "run" not in c.metadata:
-        raise ValueError(f"{path}: not a bpf run file (no 'run' metadata record)")
+    with wrap(path):
+        c = read_mcap(path, topics=topics)
+    run = c.metadata.get("run")
+    if run is None:
+        what = f" ({c.error})" if c.error else ""
+        if "sequence" in c.metadata:
+            state = "cut short or damaged" + (what or " (no MCAP footer)") if (c.error or not c.complete) else "whole"
+            raise InputError(f"{path}: a sequence file, not a run file; it is {state}")
+        raise InputError(f"{path}: not a bpf run file: no readable 'run' metadata record{what}")
+    if not isinstance(run, dict) or not isinstance(run.get("config", {}), dict):
+        raise InputError(f"{path}: run metadata: expected a JSON object with a 'config' object")
     end = c.metadata.get("run_end")
-    frames = [m for _, m in c.messages.get("/run/frame", [])]
-    return RunLog(path=str(path), run=c.metadata["run"], frames=frames,
-                  complete=bool(c.complete and end), summary_written=(end or {}).get("summary"),
-                  body=c.metadata.get("body_model"), cameras=(c.metadata.get("cameras") or {}).get("cameras"))
+    frames, damage = [], ""
+    for k, (_, m) in enumerate(c.messages.get("/run/frame", [])):
+        why = _frame_problem(m, k)
+        if why:
+            damage = f"frame {k}: {why}"
+            break
+        frames.append(m)
+    if not damage and c.error:
+        damage = f"damaged after frame {len(frames) - 1}: {c.error}" if frames else f"damaged: {c.error}"
+    if not damage and not c.complete:
+        damage = "cut short (no MCAP footer): the run did not finish or the file was truncated"
+    if not damage and not isinstance(end, dict):
+        damage = "no run_end record: the run did not finish"
+    if not damage:
+        expected = end.get("frames")
+        if expected is None and isinstance(end.get("summary"), dict) and isinstance(end["summary"].get("frames"), int):
+            expected = end["summary"]["frames"] + 1           # files before run_end counted frames: frame 0 left out
+        if not isinstance(expected, int) or expected != len(frames):
+            damage = f"run_end counts {expected} frames, the file holds {len(frames)}"
+    cameras = c.metadata.get("cameras")
+    return RunLog(path=str(path), run=run, frames=frames, complete=not damage,
+                  summary_written=(end or {}).get("summary") if isinstance(end, dict) else None,
+                  body=c.metadata.get("body_model") if isinstance(c.metadata.get("body_model"), dict) else None,
+                  cameras=cameras.get("cameras") if isinstance(cameras, dict) else None, damage=damage)
+
+
+def _number(v) -> bool:
+    return isinstance(v, (int, float)) and not isinstance(v, bool) and bool(np.isfinite(v))
+
+
+def _points(v, n: int) -> bool:
+    """``v`` is an (n, 3) nested list of finite numbers."""
+    return (isinstance(v, list) and len(v) == n
+            and all(isinstance(p, list) and len(p) == 3 and all(_number(c) for c in p) for p in v))
+
+
+def _frame_problem(m, k: int) -> str:
+    """Why ``/run/frame`` message ``m`` cannot be the ``k``-th frame ('' when it can)."""
+    if not isinstance(m, dict):
+        return "not a JSON object"
+    if m.get("frame") != k or isinstance(m.get("frame"), bool):
+        return f"holds frame {m.get('frame')!r} where frame {k} belongs (frames missing or out of order)"
+    if not _number(m.get("error_mm")) or m["error_mm"] < 0:
+        return f"error_mm is {m.get('error_mm')!r}, not a finite number >= 0"
+    if not _number(m.get("seconds")) or m["seconds"] < 0:
+        return f"seconds is {m.get('seconds')!r}, not a finite number >= 0"
+    n = len(B.JOINTS)
+    for key in ("joints", "truth_joints"):
+        if not _points(m.get(key), n):
+            return f"{key}: expected {n} x 3 finite numbers (m)"
+    for key in ("estimate", "truth"):
+        v = m.get(key)
+        if v is not None and not (isinstance(v, list) and len(v) == B.N_DOF
+                                  and all(x is None or _number(x) for x in v)):
+            return f"{key}: expected {B.N_DOF} numbers or null"
+    for key in ("ess", "beta", "max_loglik"):
+        v = m.get(key, [])
+        if not (isinstance(v, list) and all(x is None or _number(x) for x in v)):
+            return f"{key}: expected a list of numbers or null"
+    for key in ("share", "share_smooth"):
+        v = m.get(key, {})
+        if not (isinstance(v, dict) and all(_number(x) for x in v.values())):
+            return f"{key}: expected an object of finite numbers"
+    if not isinstance(m.get("activity"), str) or not isinstance(m.get("label", ""), str):
+        return "activity and label must be strings"
+    return ""
 
 
 def summarise(log: RunLog) -> dict:
@@ -322,6 +470,36 @@ def summarise(log: RunLog) -> dict:
                            int(round(smooth_s * fps)), log.run.get("model_names", ()), fps=fps)
     out.update(joint_errors(log))
     out["complete"] = log.complete
+    if log.damage:
+        out["damage"] = log.damage
+    return _finite(out)
+
+
+def same_run(a: RunLog, b: RunLog, ignore=TIMING_FIELDS) -> list[str]:
+    """Where two runs differ, ignoring the timing fields: empty when they are the same run.
+
+    Compares the ``run`` record's config and seed, the frame count and every
+    per-frame field except ``ignore`` (:data:`TIMING_FIELDS`: filter time per
+    frame), exactly.  A byte comparison of run files is no reproducibility
+    check: the timing fields differ between identical runs.
+    """
+    out = []
+    for key in ("config", "seed", "model_names", "sequence"):
+        if a.run.get(key) != b.run.get(key):
+            out.append(f"run.{key}: {a.run.get(key)!r} != {b.run.get(key)!r}")
+    if len(a.frames) != len(b.frames):
+        out.append(f"frames: {len(a.frames)} != {len(b.frames)}")
+    for k, (fa, fb) in enumerate(zip(a.frames, b.frames)):
+        keys = (set(fa) | set(fb)) - set(ignore)
+        diff = sorted(key for key in keys if fa.get(key) != fb.get(key))
+        if diff:
+            out.append(f"frame {k}: {', '.join(diff)} differ")
+            if len(out) >= 10:
+                out.append("...")
+                break
+    for name, log in (("first", a), ("second", b)):
+        if not log.complete:
+            out.append(f"the {name} run is not complete ({log.damage})")
     return out
 
 

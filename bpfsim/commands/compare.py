@@ -37,6 +37,12 @@ def add_parser(sub) -> None:
     p.add_argument("-o", "--output", type=Path, default=None, metavar="PLOT.png", help="also write an error plot (PNG)")
     p.add_argument("--json", action="store_true", help="print one JSON object instead of the table")
     p.add_argument("--every", type=int, default=1, help="plot every N-th frame's error")
+    p.add_argument("--same", action="store_true",
+                   help="check that the runs are the same run (config, seed and every per-frame field but the "
+                        "timing ones); exit 1 and list the differences if not")
+    from bpfsim.cli import add_force
+
+    add_force(p)
     p.set_defaults(func=run)
 
 
@@ -72,6 +78,30 @@ def format_table(names, configs, summaries) -> str:
     return "\n".join(lines)
 
 
+def same_step(args, logs) -> int:
+    """``--same``: every run against the first; 0 when all are the same run, 1 (with the differences) if not."""
+    from bpfsim.runlog import TIMING_FIELDS, same_run
+
+    bad = 0
+    for p, log in zip(args.runs[1:], logs[1:]):
+        diff = same_run(logs[0], log)
+        bad += bool(diff)
+        if args.json:
+            continue
+        if diff:
+            print(f"{p}: differs from {args.runs[0]}:")
+            print("\n".join(f"  {d}" for d in diff))
+        else:
+            print(f"{p}: the same run as {args.runs[0]} ({len(log.frames)} frames; "
+                  f"ignoring {', '.join(TIMING_FIELDS)})")
+    if args.json:
+        from bpfsim.cli import print_json
+
+        print_json({"same": not bad, "differences": {str(p): same_run(logs[0], log)
+                                                     for p, log in zip(args.runs[1:], logs[1:])}})
+    return 1 if bad else 0
+
+
 def run(args) -> int:
     from bpfsim.cli import UserError
     from bpfsim.runlog import read_run, summarise
@@ -80,7 +110,13 @@ def run(args) -> int:
         raise UserError("compare needs at least two run files")
     if args.every < 1:
         raise UserError(f"--every must be >= 1, got {args.every}")
+    if args.output is not None:
+        from bpfsim.cli import check_output
+
+        check_output(args.output, args.runs, args.force, "plot")
     logs = [read_run(p) for p in args.runs]                                  # load
+    if args.same:
+        return same_step(args, logs)
     summaries = [summarise(log) for log in logs]                             # compute
     names = column_names(args.runs)
     figure = None

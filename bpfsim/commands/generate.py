@@ -11,7 +11,7 @@ from __future__ import annotations
 
 from pathlib import Path
 
-from bpfsim.cli import int_at_least
+from bpfsim.cli import add_force, check_output, int_at_least
 
 
 _positive_int = int_at_least(1)
@@ -28,6 +28,7 @@ def add_parser(sub) -> None:
                    help="threads for degradation, evidence and PNG encoding, overlapping rendering "
                         "(0: none, all in one thread; default 2)")
     p.add_argument("--no-progress", action="store_true", help="no progress bar")
+    add_force(p)
     p.set_defaults(func=run)
 
 
@@ -35,6 +36,7 @@ def run(args) -> int:
     from bpfsim.generate import GenerateStats, generate
     from bpfsim.scene import load_scene
 
+    check_output(args.output, [args.scene], args.force, "sequence file")
     spec = load_scene(args.scene)                                   # load
     stats = GenerateStats()
     out = generate(spec, args.output, frames=args.frames, workers=args.workers,   # render -> write

@@ -57,7 +57,12 @@ def inspect_sequence(args) -> int:
     return 0
 
 
+def _mm(v) -> str:
+    return "–" if v is None else f"{v:.1f} mm"
+
+
 def run(args) -> int:
+    from bpfsim.cli import print_json
     from bpfsim.runlog import read_run, summarise
 
     if _is_sequence(args.run):
@@ -69,10 +74,13 @@ def run(args) -> int:
 
         s["figures"] = [str(p) for p in run_figures(log, args.plot)]
     if args.json:
-        print(json.dumps(s))
+        print_json(s)
         return 0
     cfg = log.run.get("config", {})
-    print(f"run          {args.run}" + ("" if log.complete else "   ** INCOMPLETE: the run did not finish **"))
+    print(f"run          {args.run}" + ("" if log.complete else "   ** INCOMPLETE: the run did not finish "
+                                         "or the file is damaged **"))
+    if log.damage:
+        print(f"damage       {log.damage}; {len(log.frames)} frames recovered")
     budget = (f"  {cfg['particles']} particles x {cfg['layers']} layers"
               if cfg.get("particles") is not None and cfg.get("layers") is not None else "")
     if cfg.get("method") == "hybrid" and budget:
@@ -80,13 +88,17 @@ def run(args) -> int:
     seed = f", seed {cfg['seed']}" if cfg.get("seed") is not None else ""
     print(f"method       {cfg.get('method')}{budget}{seed}")
     print(f"frames       {s['frames']}")
-    print(f"error        mean {s['mean_mm']:.1f} mm, median {s['median_mm']:.1f} mm, max {s['max_mm']:.1f} mm")
-    if "pelvis_aligned_mm" in s:
+    if s["frames"]:
+        print(f"error        mean {_mm(s['mean_mm'])}, median {_mm(s['median_mm'])}, max {_mm(s['max_mm'])}")
+    else:
+        print("error        none: no tracked frame after the start frame")
+    if s.get("pelvis_aligned_mm") is not None:
         print(f"             pelvis-aligned {s['pelvis_aligned_mm']:.1f} mm (global position taken out)")
-        worst = sorted(s["per_joint_mm"].items(), key=lambda kv: -kv[1])[:3]
+        worst = sorted(((j, v) for j, v in s["per_joint_mm"].items() if v is not None), key=lambda kv: -kv[1])[:3]
         print("worst joints " + ", ".join(f"{j} {v:.1f} mm" for j, v in worst))
     print(f"lost frames  {s['lost_frames']} (error > 150 mm)")
-    print(f"speed        {s['fps']:.1f} frames/s (filter only)")
+    if s.get("fps") is not None:
+        print(f"speed        {s['fps']:.1f} frames/s (filter only)")
     if "activity_accuracy" in s:
         print(f"activity     {100 * s['activity_accuracy']:.1f}% of frames classified as labelled")
     for f in s.get("figures", []):

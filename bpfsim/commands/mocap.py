@@ -19,6 +19,7 @@ def add_parser(sub) -> None:
     export = msub.add_parser("export", help="write a clip (ASF/AMC or BVH) as a BVH file")
     export.add_argument("clip", type=Path, help="an .amc (its subject's .asf is found beside it) or .bvh file")
     export.add_argument("-o", "--output", type=Path, required=True, help="BVH file to write")
+    export.add_argument("--force", action="store_true", help="replace an existing output")
     export.add_argument("--asf", type=Path, default=None, help="skeleton to read an AMC with")
     export.add_argument("--fps", type=float, default=None, help="resample to this rate first (Hz)")
     export.add_argument("--skip-glitches", action="store_true",
@@ -68,6 +69,9 @@ def run_export(args) -> int:
     """Load the clip (its own skeleton, y up, as in the file) -> write it as BVH (cm), atomically."""
     from bpfsim.mocap import first_clean_frame, load_clip, write_bvh
 
+    from bpfsim.cli import check_output
+
+    check_output(args.output, [args.clip, args.asf], args.force, "BVH file")
     clip = load_clip(args.clip, asf=args.asf)                                # load
     if args.skip_glitches:
         clip = clip.slice(first_clean_frame(clip), clip.n_frames)

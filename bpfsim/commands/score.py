@@ -21,6 +21,9 @@ def add_parser(sub) -> None:
     p.add_argument("sequence", type=Path, help="sequence MCAP from 'bpfsim generate'")
     p.add_argument("predictions", type=Path, help="predictions: .csv, .json or .npz (joints of shape (F, 15, 3), m)")
     p.add_argument("-o", "--output", type=Path, required=True, help="run MCAP to write")
+    from bpfsim.cli import add_force
+
+    add_force(p)
     p.set_defaults(func=run)
 
 
@@ -28,6 +31,9 @@ def run(args) -> int:
     from bpfsim.score import read_predictions, score_predictions
     from bpfsim.seqio import read_sequence
 
+    from bpfsim.cli import check_output
+
+    check_output(args.output, [args.sequence, args.predictions], args.force, "run file")
     seq = read_sequence(args.sequence)                                     # load
     pred = read_predictions(args.predictions, seq.n_frames)
     summary = score_predictions(seq, pred, args.output, sequence_path=args.sequence)   # score -> write

@@ -6,6 +6,7 @@ import json
 import sys
 from pathlib import Path
 
+from bpfsim.cli import add_force, check_output, int_at_least, print_json
 from bpfsim.plugin import parse_method
 
 
@@ -39,9 +40,10 @@ def add_parser(sub) -> None:
                         "training population's mean), adaptive (the population's mean, adapted online from "
                         "the tracker's estimates)")
     p.add_argument("--seed", type=int, default=None, help="random seed (drawn and recorded if omitted)")
-    p.add_argument("--frames", type=int, default=None, help="track only the first N frames")
+    p.add_argument("--frames", type=int_at_least(1), default=None, help="track only the first N frames")
     p.add_argument("-o", "--output", type=Path, required=True, help="run MCAP to write")
     p.add_argument("--quiet", action="store_true", help="no progress bar")
+    add_force(p)
     p.set_defaults(func=run)
 
 
@@ -73,7 +75,13 @@ def run_tracking(sequence_path: Path, output: Path, method: str = "apf", models:
                            refine_layers=refine_layers,
                            terms=DEFAULT_TERMS if terms is None else terms)
     method, particles, layers, models = config.method, config.particles, config.layers, config.models
+    from bpfsim.errors import InputError
+
+    if frames is not None and frames < 1:
+        raise InputError(f"--frames must be >= 1, got {frames}")
     seq = sequence if sequence is not None else read_sequence(sequence_path)
+    if seq.gt_config.shape[0] < 1:
+        raise InputError(f"{sequence_path}: the sequence has no frames to track")
     n = seq.gt_config.shape[0] if frames is None else min(frames, seq.gt_config.shape[0])
     names = ("apf",) if method == "apf" else (MODEL_NAME,) if is_plugin(method) else tuple(_model_names(models))
     if is_plugin(method):
@@ -86,9 +94,18 @@ def run_tracking(sequence_path: Path, output: Path, method: str = "apf", models:
             writer.frame(t, rec)
             bar.update(1)
         result = track_sequence(seq, config, on_frame=on_frame, stop=n)
-    except BaseException:
+    except BaseException as exc:
         bar.close()
-        writer.out.close()   # keep what was tracked: readable, marked incomplete
+        kept = writer.stop()   # keep what was tracked, under the partial name: readable, marked incomplete
+        if kept is not None:
+            note = (f"tracking stopped after {writer.n_frames} of {n} frames; they are in {kept}, marked "
+                    f"incomplete; {output} was not written")
+            if isinstance(exc, ValueError):
+                raise InputError(f"{exc} ({note})") from exc
+            if isinstance(exc, KeyboardInterrupt):
+                print(f"bpfsim: {note}", file=sys.stderr)
+            else:
+                exc.add_note(note)
         raise
     bar.close()
     summary = result.summary()
@@ -103,10 +120,16 @@ def _model_names(models):
 
 
 def run(args) -> int:
+    from bpfsim.runlog import partial_path
+
+    check_output(args.output, [args.sequence, args.models], args.force, "run file")
+    stale = partial_path(args.output)
+    if stale.exists():
+        print(f"bpfsim: replacing {stale}, left by an earlier run that did not finish", file=sys.stderr)
     summary = run_tracking(args.sequence, args.output, args.method, args.models, args.particles,
                            args.layers, args.survival, args.seed, args.frames, quiet=args.quiet,
                            terms=None if args.terms is None else [t.strip() for t in args.terms.split(",") if t.strip()],
                            noise_cov=args.noise_cov, refine_layers=args.refine_layers,
                            subject_clips=args.subject_clips or (), subject_mean=args.subject_mean)
-    print(json.dumps(summary))
+    print_json(summary)
     return 0

@@ -39,6 +39,7 @@ def add_parser(sub) -> None:
                         "training set is every other indexed subject")
     p.add_argument("--every", type=int, default=10, help="report every N-th Baum-Welch iteration")
     p.add_argument("--quiet", action="store_true", help="no progress report")
+    p.add_argument("--force", action="store_true", help="replace an existing model folder")
     p.set_defaults(func=run)
 
 
@@ -122,13 +123,19 @@ def train_step(args, clips, seed: int):
 
 
 def write_step(args, models, seed: int) -> Path:
+    """Save into a temporary folder beside the output, then swap it in (:func:`bpfsim.training.save_models`)."""
+    from bpfsim.training import save_models
+
     models.meta["seed"] = seed
-    return models.save(args.output)
+    return save_models(models, args.output, force=args.force)
 
 
 def run(args) -> int:
     import numpy as np
 
+    from bpfsim.cli import check_output
+
+    check_output(args.output, [], args.force, "model folder")
     seed = args.seed if args.seed is not None else int(np.random.SeedSequence().entropy % (2**31))
     if args.seed is None and not args.quiet:
         print(f"[train] seed {seed} (drawn)", file=sys.stderr)

@@ -106,8 +106,11 @@ def test_a_bad_plugin_is_refused_naming_the_tracker_and_frame(regress_seq, tmp_p
     assert expect in err and method in err, err
     if case.startswith("no-"):
         assert not out.exists(), "a plug-in that cannot be loaded left a run file"
-    else:                             # the frames tracked before the error stay readable, marked incomplete
-        assert not read_run(out).complete
+    else:    # the frames tracked before the error stay readable in OUT.partial, marked incomplete; no OUT
+        from bpfsim.runlog import partial_path
+
+        assert not out.exists() and str(partial_path(out)) in err, err
+        assert not read_run(partial_path(out)).complete
 
 
 def test_method_names_are_checked(regress_seq, tmp_path, capsys):
