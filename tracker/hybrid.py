@@ -13,25 +13,40 @@ Of the R annealing layers of a frame, the first ``R - K`` are the HMM method
 the activity spaces after it, particles migrating between models), and the
 last ``K`` (``refine_layers``) disperse every particle in the full space::
 
-    layer r > K :  HMMDynamics.disperse(x, labels, r - K, R - K, alpha)
-    layer r <= K:  x <- x + N(0, alpha^(R-r) P_r)
+    layer r > K :  HMMDynamics.disperse(x, labels, r - K, R - K, alpha), residual carried (below)
+    layer r <= K:  x <- x + N(0, s P_r)
 
 ``P_r`` is the full-space dispersion covariance (by default the one plain
 APF uses, :attr:`tracker.activity.ActivityModels.P_full`, in the same
-``noise_cov`` form), shrunk like an APF layer at the same depth: with R = 5,
-K = 2 and alpha = 0.5 the refinement layers move particles by about 0.35 and
-0.25 of one frame's typical change.  The weighting function is the same for
-all layers.
+``noise_cov`` form) and ``s`` (``refine_scale``, default 0.25) its share: a
+refinement step is half a frame's typical change in standard deviation,
+because the HMM layers have already moved the particles to this frame's pose
+and only the off-space part is left to find.  The weighting function is the
+same for all layers.
 
-**The residual.**  A particle refined in the full space has limb angles off
-the activity space: ``limbs = inverse(f) + rho`` with ``rho`` orthogonal to
-the PCA components.  At the next frame's HMM layers only ``f`` is moved
-(synthesis and annealing act on ``f = transform(limbs)``, which ``rho`` does
-not change); with ``carry_residual=True`` (the default) each particle keeps
-its own ``rho`` through them, so what the refinement found survives into the
-next frame instead of being projected away, and the refinement layers start
-from last frame's off-space correction rather than from the PCA floor.  The
-residual moves with the particle when it is resampled (it is part of ``x``).
+The residual
+------------
+A configuration refined in the full space has limb angles off the activity
+space: ``limbs = inverse(f) + rho`` with ``rho`` orthogonal to the PCA
+components (:meth:`HybridDynamics.residual`).  The HMM layers only move
+``f`` (synthesis and annealing act on ``f = transform(limbs)``, which ``rho``
+does not change), so what happens to ``rho`` through them is a choice,
+``carry``:
+
+``"estimate"`` (default)
+    At the first layer of a frame every particle takes the residual of the
+    previous frame's estimate E[x_{t-1}] (of ``x0`` at the start); the HMM
+    annealing layers keep each particle's residual.  The weighted mean
+    averages the refinement noise away, so the off-space correction found in
+    one frame is handed to the next without diffusing: the refinement layers
+    start from last frame's correction rather than from the PCA floor.
+``"particle"``
+    Each particle keeps its own residual through the HMM layers.  Measured
+    worse: a particle's residual is a random walk that the weights do not
+    pull back (29 against 25 mm on walk-s16 at 20 x 5, 42 against 30 mm on
+    subject 35 held out).
+``"none"``
+    Residuals are dropped: every frame restarts from the activity space.
 
 Labels are untouched by the refinement layers, so the share of weight per
 activity model after the final layer is still the activity classifier.
@@ -50,6 +65,10 @@ from tracker.body import LIMB_INDEX, N_DOF
 __all__ = ["HybridDynamics"]
 
 
+#: what happens to a particle's off-activity-space residual in the HMM layers (see module docs)
+CARRY = ("estimate", "particle", "none")
+
+
 class HybridDynamics:
     """HMM-guided layers followed by ``refine_layers`` full-space layers (see module docs).
 
@@ -58,23 +77,28 @@ class HybridDynamics:
     hmm : tracker.activity.HMMDynamics
         The behaviour-based dispersion used for layers ``r > refine_layers``.
     P_r : (31, 31) ndarray
-        Full-space refinement covariance per frame (m^2, rad^2), scaled by
-        ``alpha^(R-r)`` at layer ``r``.
+        Full-space refinement covariance per frame (m^2, rad^2).
     refine_layers : int
         K, the number of final layers that refine in the full space (>= 1).
         With fewer layers per frame than K + 1, the first layer is still an
         HMM layer (the temporal prediction) and the rest refine.
-    carry_residual : bool
-        Keep each particle's off-activity-space limb residual through the
-        HMM layers (see module docs).
+    refine_scale : float
+        s, the refinement layers disperse with ``N(0, s P_r)``.
+    carry : {"estimate", "particle", "none"}
+        What the HMM layers do with the off-activity-space limb residual.
     """
 
-    def __init__(self, hmm, P_r: np.ndarray, refine_layers: int = 2, carry_residual: bool = True):
+    def __init__(self, hmm, P_r: np.ndarray, refine_layers: int = 2, refine_scale: float = 0.25,
+                 carry: str = "estimate"):
         P_r = np.asarray(P_r, float)
         if P_r.shape != (N_DOF, N_DOF) or not np.all(np.isfinite(P_r)):
             raise ValueError(f"P_r must be a finite ({N_DOF}, {N_DOF}) matrix, got shape {P_r.shape}")
         if not isinstance(refine_layers, (int, np.integer)) or refine_layers < 1:
             raise ValueError(f"refine_layers must be an int >= 1, got {refine_layers!r}")
+        if not (np.isfinite(refine_scale) and refine_scale > 0):
+            raise ValueError(f"refine_scale must be a positive number, got {refine_scale!r}")
+        if carry not in CARRY:
+            raise ValueError(f"unknown carry {carry!r}; choose one of {list(CARRY)}")
         try:
             self._L = np.linalg.cholesky(0.5 * (P_r + P_r.T) + 1e-12 * np.eye(N_DOF))
         except np.linalg.LinAlgError:
@@ -82,18 +106,25 @@ class HybridDynamics:
         self.hmm = hmm
         self.P_r = P_r
         self.refine_layers = int(refine_layers)
-        self.carry_residual = bool(carry_residual)
+        self.refine_scale = float(refine_scale)
+        self.carry = carry
         self.model_names = hmm.model_names
+        self._rho_estimate = None
 
     # -- protocol: bookkeeping (the HMM layers need the estimate history)
     def reset(self, x0) -> None:
         self.hmm.reset(x0)
+        self._rho_estimate = self.residual(np.asarray(x0, float)[None])[0]
 
     def end_frame(self, estimate) -> None:
         self.hmm.end_frame(estimate)
+        # after the HMM's own bookkeeping: an adaptive subject mean has moved by now
+        self._rho_estimate = self.residual(np.asarray(estimate, float)[None])[0]
 
     def initial(self, x0, n: int, rng: np.random.Generator):
-        return self.hmm.initial(x0, n, rng)
+        x, labels = self.hmm.initial(x0, n, rng)
+        self._rho_estimate = self.residual(np.asarray(x0, float)[None])[0]
+        return x, labels
 
     # -- protocol: dispersion
     def residual(self, x: np.ndarray) -> np.ndarray:
@@ -114,11 +145,15 @@ class HybridDynamics:
             raise ValueError(f"need integers 1 <= r <= R, got r={r!r}, R={R!r}")
         K = min(self.refine_layers, R - 1)
         if r > K:
-            rho = self.residual(x) if self.carry_residual else None
+            rho = None
+            if self.carry == "particle" or (self.carry == "estimate" and r < R):
+                rho = self.residual(x)
+            elif self.carry == "estimate" and self._rho_estimate is not None:
+                rho = self._rho_estimate
             x_new, labels = self.hmm.disperse(x, labels, r - K, R - K, alpha, rng)
             if rho is not None:
                 x_new[:, LIMB_INDEX] += rho
             return x_new, labels
         x = np.asarray(x, float)
-        scale = math.sqrt(float(alpha) ** (R - r))
-        return x + scale * (rng.standard_normal(x.shape) @ self._L.T), np.asarray(labels)
+        noise = rng.standard_normal(x.shape) @ self._L.T
+        return x + math.sqrt(self.refine_scale) * noise, np.asarray(labels)

@@ -35,9 +35,9 @@ def hmm():
     return dyn, x16[40], models
 
 
-def _hybrid(hmm, carry=True, K=2):
+def _hybrid(hmm, carry="estimate", K=2):
     dyn, _, models = hmm
-    return HybridDynamics(dyn, models.P_full, refine_layers=K, carry_residual=carry)
+    return HybridDynamics(dyn, models.P_full, refine_layers=K, carry=carry)
 
 
 def test_refinement_layers_leave_the_activity_space_and_keep_labels(hmm, rng):
@@ -51,33 +51,39 @@ def test_refinement_layers_leave_the_activity_space_and_keep_labels(hmm, rng):
     assert np.array_equal(l1, labels)
     moved = np.linalg.norm(hyb.residual(x1) - hyb.residual(x), axis=1)
     assert np.all(moved > 1e-3), "refinement must move particles off the activity space"
-    # the refinement noise is that of an APF layer at the same depth: N(0, alpha^(R-r) P_r)
+    # the refinement noise is N(0, s P_r) in every refinement layer
     P = hmm[2].P_full
     z = np.random.default_rng(7).standard_normal(x.shape) @ np.linalg.cholesky(P + 1e-12 * np.eye(B.N_DOF)).T
     for r in (1, 2):
         xr, _ = hyb.disperse(x, labels, r, 5, 0.5, np.random.default_rng(7))
-        assert np.allclose(xr - x, np.sqrt(0.5 ** (5 - r)) * z)
+        assert np.allclose(xr - x, np.sqrt(hyb.refine_scale) * z)
 
 
-def test_hmm_layers_carry_each_particles_residual(hmm, rng):
+def test_hmm_layers_carry_the_residual_as_chosen(hmm, rng):
     x0 = hmm[1]
-    for carry in (True, False):
+    for carry in ("estimate", "particle", "none"):
         hyb = _hybrid(hmm, carry=carry)
         x, labels = hyb.initial(x0, 30, rng)
         x, labels = hyb.disperse(x, labels, 1, 5, 0.5, rng)     # refine: particles leave the space
         rho = hyb.residual(x)
+        estimate = x[3]
+        hyb.end_frame(estimate)
+        rho_est = hyb.residual(estimate[None])
         for r in (5, 4):                                         # prediction, then an annealing layer
             x, labels = hyb.disperse(x, labels, r, 5, 0.5, rng)
-            if carry:
-                assert np.allclose(hyb.residual(x), rho, atol=1e-9)
-            else:
-                assert np.allclose(hyb.residual(x), 0.0, atol=1e-9)
+            expect = {"estimate": np.broadcast_to(rho_est, rho.shape), "particle": rho, "none": 0.0}[carry]
+            assert np.allclose(hyb.residual(x), expect, atol=1e-9), carry
+    # at the start, the residual of x0 itself is handed on
+    hyb = _hybrid(hmm)
+    x, labels = hyb.initial(x0, 10, rng)
+    x, _ = hyb.disperse(x, labels, 5, 5, 0.5, rng)
+    assert np.allclose(hyb.residual(x), hyb.residual(x0[None]), atol=1e-9)
 
 
 def test_hmm_layers_are_the_hmm_method_counted_from_the_top(hmm):
     """Layer r > K of R is HMM layer r - K of R - K: the same draws as HMMDynamics itself."""
     dyn, x0, _ = hmm
-    hyb = _hybrid(hmm, carry=False, K=2)
+    hyb = _hybrid(hmm, carry="none", K=2)
     x, labels = hyb.initial(x0, 20, np.random.default_rng(1))
     for r in (5, 4, 3):
         dyn.reset(x0)
@@ -95,3 +101,7 @@ def test_bad_settings_are_refused(hmm):
         HybridDynamics(dyn, np.eye(B.N_DOF - 1))
     with pytest.raises(ValueError, match="positive definite"):
         HybridDynamics(dyn, -np.eye(B.N_DOF))
+    with pytest.raises(ValueError, match="carry"):
+        HybridDynamics(dyn, models.P_full, carry="all")
+    with pytest.raises(ValueError, match="refine_scale"):
+        HybridDynamics(dyn, models.P_full, refine_scale=0.0)
