@@ -268,6 +268,10 @@ def shadow_blob(image: np.ndarray, silhouette: np.ndarray, camera: Camera, joint
 # static occluder
 # ---------------------------------------------------------------------------
 
+#: bounds of the degradation settings: holes/blobs per camera per frame, and radii and noise (px, grey levels)
+MAX_COUNT = 10_000
+MAX_PX = 10_000.0
+
 @dataclass(frozen=True)
 class Occluder:
     """A static axis-aligned box standing on the ground (a pillar, a cupboard).
@@ -517,9 +521,12 @@ class Degradations:
             object.__setattr__(self, key, float(v))
         for key in ("holes", "blobs", "drop_random"):
             v = getattr(self, key)
-            if isinstance(v, bool) or not isinstance(v, (int, np.integer)) or v < 0:
-                raise ValueError(f"{src}.{key}: expected an integer >= 0, got {v!r}")
+            if isinstance(v, bool) or not isinstance(v, (int, np.integer)) or not 0 <= v <= MAX_COUNT:
+                raise ValueError(f"{src}.{key}: expected an integer in 0..{MAX_COUNT}, got {v!r}")
             object.__setattr__(self, key, int(v))
+        for key in ("noise_sigma", "hole_radius_px", "blob_radius_px"):
+            if getattr(self, key) > MAX_PX:
+                raise ValueError(f"{src}.{key}: must be at most {MAX_PX:g}, got {getattr(self, key)}")
         if not isinstance(self.shadow, (bool, np.bool_)):
             raise ValueError(f"{src}.shadow: expected true or false, got {self.shadow!r}")
         object.__setattr__(self, "shadow", bool(self.shadow))

@@ -78,6 +78,10 @@ def edge_kernel(sigma: float = EDGE_SIGMA, ksize: int | None = None) -> tuple[np
     return k, gain
 
 
+#: largest Gaussian blur (sigma, pre_blur) accepted, px: wider blurs only waste time (the kernel grows with it)
+MAX_BLUR_PX = 100.0
+
+
 # One check per setting, shared by the functions ("edge map: sigma: ...") and by
 # EvidenceSpec ("evidence.sigma: ...", so scene-file errors name the key).
 def _number(value, name: str, where: str) -> float:
@@ -97,6 +101,8 @@ def _check_sigma(sigma, where: str = "edge map: ") -> float:
     sigma = _number(sigma, "sigma", where)
     if sigma <= 0:
         raise ValueError(f"{where}sigma: must be a positive number of pixels, got {sigma}")
+    if sigma > MAX_BLUR_PX:
+        raise ValueError(f"{where}sigma: must be at most {MAX_BLUR_PX:g} px, got {sigma}")
     return sigma
 
 
@@ -110,6 +116,8 @@ def _check_pre_blur(pre_blur, where: str = "edge map: ") -> float:
     pre_blur = _number(pre_blur, "pre_blur", where)
     if pre_blur < 0:
         raise ValueError(f"{where}pre_blur: must be >= 0 px, got {pre_blur}")
+    if pre_blur > MAX_BLUR_PX:
+        raise ValueError(f"{where}pre_blur: must be at most {MAX_BLUR_PX:g} px, got {pre_blur}")
     return pre_blur
 
 

@@ -55,6 +55,10 @@ __all__ = ["HUMANEVA_FPS", "RigSpec", "rig_from_spec", "humaneva_rig", "check_ri
 HUMANEVA_FPS = 60.0
 
 
+#: most cameras a rig may have, and the largest image side, px (bounds, so that a typo cannot hang a scene load)
+MAX_CAMERAS = 64
+MAX_IMAGE_PX = 8192
+
 @dataclass(frozen=True)
 class RigSpec:
     """A ring of identical cameras round a square capture area (see module docs).
@@ -105,6 +109,9 @@ class RigSpec:
                 raise ValueError(f"{src}.{key}: expected a positive integer, got {v!r}")
             if v <= 0:
                 raise ValueError(f"{src}.{key}: must be positive, got {v!r}")
+            limit = MAX_CAMERAS if key == "n_cameras" else MAX_IMAGE_PX
+            if v > limit:
+                raise ValueError(f"{src}.{key}: must be at most {limit}, got {v!r}")
             object.__setattr__(self, key, int(v))
         for key in ("radius_m", "mount_height_m", "target_height_m", "hfov_deg", "k1", "k2",
                     "azimuth0_deg", "area_m"):

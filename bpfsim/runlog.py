@@ -390,6 +390,14 @@ def read_run(path, scene: bool = False) -> RunLog:
         raise InputError(f"{path}: not a bpf run file: no readable 'run' metadata record{what}")
     if not isinstance(run, dict) or not isinstance(run.get("config", {}), dict):
         raise InputError(f"{path}: run metadata: expected a JSON object with a 'config' object")
+    fps, names = run.get("fps", 60.0), run.get("model_names", [])
+    if not (_number(fps) and 0 < fps <= 10_000):
+        raise InputError(f"{path}: run metadata: fps is {fps!r}, not a number in (0, 10000]")
+    if not (isinstance(names, list) and all(isinstance(n, str) for n in names)):
+        raise InputError(f"{path}: run metadata: model_names must be a list of strings")
+    smooth = run.get("config", {}).get("smooth_s", 0.2)
+    if not (_number(smooth) and 0 <= smooth <= 3600):
+        raise InputError(f"{path}: run metadata: config.smooth_s is {smooth!r}, not a number in [0, 3600]")
     end = c.metadata.get("run_end")
     frames, damage = [], ""
     for k, (_, m) in enumerate(c.messages.get("/run/frame", [])):

@@ -444,8 +444,20 @@ def load_scene(path) -> SceneSpec:
         The scene file itself does not exist.
     """
     path = Path(path)
-    text = path.read_text(encoding="utf-8")
+    data = path.read_bytes()
+    if len(data) > MAX_SCENE_BYTES:
+        raise SceneError(path, "", f"{len(data)} bytes is too large for a scene file (limit {MAX_SCENE_BYTES})")
+    try:
+        text = data.decode("utf-8")
+    except UnicodeDecodeError as exc:
+        line = data[:exc.start].count(b"\n") + 1
+        raise SceneError(path, "", f"line {line}: not UTF-8 text ({exc.reason} at byte {exc.start}); "
+                                   "is this a scene file?") from None
     return parse_scene(text, path)
+
+
+#: scene files larger than this (bytes) are refused unread
+MAX_SCENE_BYTES = 1 << 20
 
 
 def parse_scene(text: str, path) -> SceneSpec:

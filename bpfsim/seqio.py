@@ -727,12 +727,21 @@ def _open_reader(path: Path, decode: bool = False):
         from mcap_protobuf.decoder import DecoderFactory
 
         factories = [DecoderFactory(), JsonDecoderFactory()]
+    from bpfsim.errors import InputError
+
     with open(path, "rb") as f:
         try:
             reader = make_reader(f, decoder_factories=factories)
             yield reader, {m.name: m.metadata for m in reader.iter_metadata()}
         except McapError as exc:
-            raise ValueError(f"{path}: corrupt or truncated MCAP: {exc}") from None
+            raise InputError(f"{path}: corrupt or truncated MCAP: {exc}") from None
+        except (InputError, FileNotFoundError):
+            raise
+        except ValueError as exc:
+            msg = str(exc)
+            raise InputError(msg if msg.startswith(str(path)) else f"{path}: {msg}") from None
+        except Exception as exc:  # noqa: BLE001 - mcap, protobuf and zstd raise many kinds on a damaged file
+            raise InputError(f"{path}: corrupt MCAP ({type(exc).__name__}: {exc})") from None
 
 
 def _check_magic(path: Path) -> None:

@@ -412,6 +412,21 @@ class ActivitySpace:
         if space.components_.shape != (space.eta, N_LIMB):
             raise ValueError(f"{path}: components has shape {space.components_.shape}, "
                              f"expected ({space.eta}, {N_LIMB})")
+        arrays = {"centre": space.centre_, "mean": space.mean_, "components": space.components_,
+                  "explained_variance": space.explained_variance_,
+                  **{f"subject_means[{n}]": m for n, m in space.subject_means_.items()},
+                  **{f"offsets[{n}]": o for n, o in space.activity_offsets_.items()}}
+        for key, a in arrays.items():
+            if not (np.issubdtype(np.asarray(a).dtype, np.number) and np.all(np.isfinite(a))):
+                raise ValueError(f"{path}: {key} is not all finite numbers")
+        for key in ("centre", "mean"):
+            if np.asarray(arrays[key]).shape != (N_LIMB,):
+                raise ValueError(f"{path}: {key} has shape {np.shape(arrays[key])}, expected ({N_LIMB},)")
+        for key, a in arrays.items():
+            if key.startswith(("subject_means", "offsets")) and np.shape(a) != (N_LIMB,):
+                raise ValueError(f"{path}: {key} has shape {np.shape(a)}, expected ({N_LIMB},)")
+        if not 1 <= space.eta <= N_LIMB:
+            raise ValueError(f"{path}: eta {space.eta} outside 1..{N_LIMB}")
         return space
 
 
@@ -660,7 +675,16 @@ class ActivityHMM:
         with np.load(path, allow_pickle=False) as d:
             m = cls(n_states=int(d["n_states"]), random_state=0, min_covar=float(d["min_covar"]),
                     n_iter=int(d["max_iter"]), tol=float(d["tol"]))
-            m._set_params(d["startprob"], d["transmat"], d["means"], d["covars"], guard=False)
+            if not 1 <= m.n_states <= 10_000:
+                raise ValueError(f"{path}: n_states {m.n_states} outside 1..10000")
+            if not all(np.issubdtype(d[k].dtype, np.floating) for k in ("startprob", "transmat", "means", "covars")):
+                raise ValueError(f"{path}: HMM parameters must be float arrays")
+            try:
+                m._set_params(d["startprob"], d["transmat"], d["means"], d["covars"], guard=False)
+            except (ValueError, np.linalg.LinAlgError) as exc:
+                raise ValueError(f"{path}: unusable HMM: {exc}") from None
+            if np.any(m.startprob_ < 0) or not np.all(np.isfinite(m.covars_)):
+                raise ValueError(f"{path}: unusable HMM: negative start probabilities or non-finite covariances")
             if "loglik_curve" in d:
                 m.loglik_curve_ = d["loglik_curve"].copy()
             if "occupancy" in d:
@@ -788,21 +812,79 @@ class ActivityModels:
 
     @classmethod
     def load(cls, directory) -> "ActivityModels":
-        """Read a directory written by :meth:`save`."""
+        """Read a directory written by :meth:`save`.
+
+        Every file is checked: a missing, unreadable or malformed file (not a
+        zip, a bad CRC, missing arrays, wrong shapes), non-finite numbers, an
+        HMM whose rows do not sum to 1 or whose covariances are not positive
+        definite, or a dispersion covariance that is not symmetric positive
+        semi-definite is refused with a ``ValueError`` naming the file and
+        the reason; no other exception escapes.
+        """
         d = Path(directory)
         path = d / "manifest.json"
         if not path.is_file():
             raise FileNotFoundError(f"{path}: no manifest (is {d} an activity-model directory?)")
-        man = json.loads(path.read_text())
-        if man.get("format") != "bpf-activity-models":
-            raise ValueError(f"{path}: format is {man.get('format')!r}, expected 'bpf-activity-models'")
-        space = ActivitySpace.load(d / man["space"])
-        with np.load(d / man["noise"], allow_pickle=False) as z:
-            P_omega, P_full = z["P_omega"].copy(), z["P_full"].copy()
-            by_activity = {k[len("P_omega__"):]: z[k].copy() for k in z.files if k.startswith("P_omega__")}
-        hmms = {n: ActivityHMM.load(d / man["models"][n]["file"]) for n in man["activities"]}
-        return cls(space, hmms, P_omega, P_full, fps=man["fps"], clips=man.get("clips", {}),
-                   meta=man.get("meta", {}), P_omega_by_activity=by_activity)
+        try:
+            man = json.loads(path.read_bytes().decode("utf-8"))
+        except (UnicodeDecodeError, ValueError, RecursionError) as exc:
+            raise ValueError(f"{path}: not a readable manifest ({type(exc).__name__}: {exc})") from None
+        if not isinstance(man, dict) or man.get("format") != "bpf-activity-models":
+            got = man.get("format") if isinstance(man, dict) else type(man).__name__
+            raise ValueError(f"{path}: format is {got!r}, expected 'bpf-activity-models'")
+        try:
+            acts, entries = list(man["activities"]), man["models"]
+            files = {"space": str(man["space"]), "noise": str(man["noise"]),
+                     **{n: str(entries[n]["file"]) for n in acts}}
+            fps = float(man["fps"])
+        except (KeyError, TypeError, ValueError) as exc:
+            raise ValueError(f"{path}: malformed manifest ({type(exc).__name__}: {exc})") from None
+        bad = [f for f in files.values() if Path(f).name != f]
+        if bad or not (np.isfinite(fps) and fps > 0) or not acts or len(set(acts)) != len(acts):
+            raise ValueError(f"{path}: malformed manifest (files must lie in the folder, fps > 0, "
+                             f"activities unique and non-empty)")
+
+        def load_file(key, reader):
+            f = d / files[key]
+            try:
+                return reader(f)
+            except FileNotFoundError:
+                raise FileNotFoundError(f"{f}: missing (listed in {path})") from None
+            except Exception as exc:  # noqa: BLE001 - np.load/zipfile raise many kinds on a damaged file
+                msg = str(exc)
+                raise ValueError(msg if msg.startswith(str(f)) else f"{f}: {type(exc).__name__}: {msg}") from None
+
+        def noise(f):
+            with np.load(f, allow_pickle=False) as z:
+                P_omega, P_full = z["P_omega"].copy(), z["P_full"].copy()
+                by = {k[len("P_omega__"):]: z[k].copy() for k in z.files if k.startswith("P_omega__")}
+            for name, P in (("P_omega", P_omega), ("P_full", P_full), *((f"P_omega__{k}", v) for k, v in by.items())):
+                _check_covariance(P, f"{f}: {name}")
+            return P_omega, P_full, by
+
+        space = load_file("space", ActivitySpace.load)
+        P_omega, P_full, by_activity = load_file("noise", noise)
+        hmms = {n: load_file(n, ActivityHMM.load) for n in acts}
+        try:
+            return cls(space, hmms, P_omega, P_full, fps=fps, clips=man.get("clips", {}),
+                       meta=man.get("meta", {}) if isinstance(man.get("meta", {}), dict) else {},
+                       P_omega_by_activity=by_activity)
+        except (ValueError, TypeError, AttributeError) as exc:
+            raise ValueError(f"{d}: the model files do not fit together: {exc}") from None
+
+
+def _check_covariance(P, what: str) -> None:
+    """Refuse a covariance that is not square, finite, symmetric and positive semi-definite."""
+    P = np.asarray(P)
+    if P.ndim != 2 or P.shape[0] != P.shape[1] or not np.issubdtype(P.dtype, np.floating):
+        raise ValueError(f"{what}: expected a square float matrix, got {P.dtype} {P.shape}")
+    if not np.all(np.isfinite(P)):
+        raise ValueError(f"{what}: contains non-finite values")
+    if not np.allclose(P, P.T, rtol=1e-6, atol=1e-12):
+        raise ValueError(f"{what}: not symmetric")
+    eig = np.linalg.eigvalsh(0.5 * (P + P.T))
+    if eig.min() < -1e-9 * max(1.0, float(np.abs(eig).max())):
+        raise ValueError(f"{what}: not positive semi-definite (smallest eigenvalue {eig.min():.3g})")
 
 
 def fit_activity_models(configs_by_activity: dict, subjects_by_activity: dict, *, random_state, eta: int = 4,

@@ -39,6 +39,7 @@ facing +x.
 
 from __future__ import annotations
 
+import math
 import warnings
 from pathlib import Path
 
@@ -90,9 +91,29 @@ def read_bvh(path, length_scale: float = 0.01) -> Clip:
         ``"PATH:LINE: ..."``: bad structure or keyword; a ``CHANNELS`` count that differs
         from the number of names listed; unknown channel names; position channels on a
         non-root joint; ``"frame K has N values, expected M (sum of CHANNELS)"``; fewer or
-        more frame lines than ``Frames:`` says; a value that is not a finite number.
+        more frame lines than ``Frames:`` says; a value that is not a finite number, or
+        beyond :data:`MAX_VALUE`; ``Frames`` over :data:`MAX_FRAMES`; a ``Frame Time``
+        outside :data:`FRAME_TIME_S`.  No other exception escapes: anything else a
+        malformed file provokes is reported as a ``MocapError`` naming the file.
     """
     path = Path(path)
+    try:
+        return _read_bvh(path, length_scale)
+    except (MocapError, FileNotFoundError, IsADirectoryError, PermissionError):
+        raise
+    except Exception as exc:  # noqa: BLE001 - the reader's boundary: never a raw exception
+        raise MocapError(path, 1, f"not a readable BVH file ({type(exc).__name__}: {exc})") from None
+
+
+#: largest ``Frames:`` count read
+MAX_FRAMES = 1_000_000
+#: accepted ``Frame Time`` range, s (10 kHz down to 1 Hz)
+FRAME_TIME_S = (1e-4, 1.0)
+#: largest magnitude of an offset or channel value (file units: cm, degrees)
+MAX_VALUE = 1e7
+
+
+def _read_bvh(path: Path, length_scale: float) -> Clip:
     lines = path.read_text(encoding="latin-1").splitlines()
     last = max(len(lines), 1)
     mline = next((n for n, raw in enumerate(lines, 1) if raw.strip().upper() == "MOTION"), None)
@@ -183,9 +204,15 @@ def read_bvh(path, length_scale: float = 0.01) -> Clip:
             head[key] = float(words[-1])
         except ValueError:
             raise MocapError(path, n, f"{words[-1]!r} is not a number") from None
-    n_frames, frame_time = int(head["frames:"]), head["frame time:"]
-    if n_frames < 1 or n_frames != head["frames:"] or not frame_time > 0:
-        raise MocapError(path, mline + 1, "need Frames >= 1 and Frame Time > 0")
+    if set(head) != {"frames:", "frame time:"}:
+        raise MocapError(path, mline + 1, "expected 'Frames: N' then 'Frame Time: SECONDS' after MOTION")
+    frames_value, frame_time = head["frames:"], head["frame time:"]
+    if not (math.isfinite(frames_value) and 1 <= frames_value <= MAX_FRAMES and frames_value.is_integer()):
+        raise MocapError(path, mline + 1, f"Frames must be an integer in 1..{MAX_FRAMES}, got {frames_value:g}")
+    n_frames = int(frames_value)
+    if not FRAME_TIME_S[0] <= frame_time <= FRAME_TIME_S[1]:
+        raise MocapError(path, mline + 2, f"Frame Time must lie in [{FRAME_TIME_S[0]:g}, {FRAME_TIME_S[1]:g}] s, "
+                                          f"got {frame_time:g}")
 
     M = sum(len(c) for c in channels)
     values, k = [], 0
@@ -214,6 +241,12 @@ def read_bvh(path, length_scale: float = 0.01) -> Clip:
                     ok = False
                 if not ok:
                     raise MocapError(path, n, f"frame {f + 1}: {v!r} is not a finite number") from None
+    big = np.flatnonzero(np.abs(data).max(axis=1) > MAX_VALUE) if data.size else []
+    if len(big):
+        n, row = values[int(big[0])]
+        raise MocapError(path, n, f"frame {int(big[0]) + 1}: a value beyond {MAX_VALUE:g} (cm or degrees)")
+    if offsets and np.max(np.abs(np.asarray(offsets, float))) > MAX_VALUE:
+        raise MocapError(path, n0, f"an OFFSET beyond {MAX_VALUE:g} (file units)")
 
     J = len(names)
     offsets = np.array(offsets) * length_scale
