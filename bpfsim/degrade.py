@@ -18,14 +18,21 @@ function                  effect
                           image where it is nearer than the body and removed
                           from the silhouette there
 :func:`drop_cameras`      fewer cameras: the subset that survives
+:func:`blackout`          the person gone from every camera for a few frames:
+                          background-only images, empty silhouettes
 ========================  =====================================================
 
 :class:`Degradations` says which are on, with their parameters (a scene
 file's ``degradations`` table; :meth:`Degradations.from_dict`), and
 :func:`apply_degradations` applies them to one frame of all cameras in a
-fixed order: shadow, occluder, holes, blobs, noise (the occluder is
+fixed order: blackout, shadow, occluder, holes, blobs, noise (the occluder is
 drawn over the shadow: a shadow lying between a camera and the box is
-hidden too, a small approximation).
+hidden too, a small approximation).  A blackout (:class:`Blackout`, the
+scene's ``[degradations.blackout] start = F, frames = N``) is the one
+degradation that depends on the frame index: frames ``F .. F+N-1`` show the
+empty capture area in every camera, the test of a tracker's loss detection
+and recovery (:mod:`tracker.health`); the random degradations after it still
+apply (a false blob may appear in an empty view).
 
 Shapes and units: images (H, W, 3) uint8 RGB, silhouettes (H, W) bool,
 depth (H, W) float32 camera-frame ``Zc`` in m with 0 on background (as the
@@ -58,6 +65,8 @@ __all__ = [
     "occluder_depth",
     "paint_occluder",
     "drop_cameras",
+    "Blackout",
+    "blackout",
     "apply_degradations",
 ]
 
@@ -463,6 +472,55 @@ def drop_cameras(cameras: Sequence[Camera], rng: np.random.Generator, *, names: 
     return left
 
 
+@dataclass(frozen=True)
+class Blackout:
+    """Frames in which the person is hidden from every camera.
+
+    Attributes
+    ----------
+    start : int
+        First hidden frame (frame index of the sequence, from 0).
+    frames : int
+        Number of hidden frames, >= 1.
+    """
+
+    start: int
+    frames: int
+
+    def __post_init__(self):
+        for key, lo in (("start", 0), ("frames", 1)):
+            v = getattr(self, key)
+            if isinstance(v, bool) or not isinstance(v, (int, np.integer)) or v < lo:
+                raise ValueError(f"blackout.{key}: expected an integer >= {lo}, got {v!r}")
+            object.__setattr__(self, key, int(v))
+
+    def covers(self, index: int) -> bool:
+        """Whether frame ``index`` is hidden."""
+        return self.start <= int(index) < self.start + self.frames
+
+
+def blackout(image: np.ndarray, silhouette: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """The empty capture area: every pixel the renderer's background colour, no foreground.
+
+    Parameters
+    ----------
+    image : (H, W, 3) uint8
+    silhouette : (H, W) bool
+
+    Returns
+    -------
+    image : (H, W, 3) uint8
+        :data:`bpfsim.render.base.BACKGROUND` everywhere (new array).
+    silhouette : (H, W) bool
+        All False (new array).
+    """
+    from bpfsim.render.base import BACKGROUND
+
+    image = _check_image(image)
+    sil = _check_sil(silhouette, image.shape[:2])
+    return np.broadcast_to(BACKGROUND, image.shape).copy(), np.zeros_like(sil)
+
+
 # ---------------------------------------------------------------------------
 # configuration
 # ---------------------------------------------------------------------------
@@ -496,6 +554,9 @@ class Degradations:
     occluder : Occluder or None
         A static box in the capture area (a dict of :class:`Occluder`
         fields is converted).
+    blackout : Blackout or None
+        Frames in which the person is hidden from every camera (a dict
+        ``{start, frames}`` is converted).
     """
 
     noise_sigma: float = 0.0
@@ -510,6 +571,7 @@ class Degradations:
     drop_cameras: tuple | None = None
     drop_random: int = 0
     occluder: Occluder | None = None
+    blackout: Blackout | None = None
 
     def __post_init__(self):
         src = "degradations"
@@ -558,6 +620,22 @@ class Degradations:
         elif occ is not None and not isinstance(occ, Occluder):
             raise ValueError(f"{src}.occluder: expected a table (centre_xy, size_xy, height_m, colour), "
                              f"got {type(occ).__name__}")
+        bo = self.blackout
+        if isinstance(bo, dict):  # straight from a scene file's table
+            bnames = [f.name for f in fields(Blackout)]
+            bad = sorted(set(bo) - set(bnames))
+            if bad:
+                raise ValueError(f"{src}.blackout.{bad[0]}: unknown key (blackout: {', '.join(bnames)})")
+            missing = [k for k in bnames if k not in bo]
+            if missing:
+                raise ValueError(f"{src}.blackout.{missing[0]}: required (blackout: {', '.join(bnames)})")
+            try:
+                bo = Blackout(**bo)
+            except ValueError as exc:
+                raise ValueError(f"{src}.{exc}") from None
+            object.__setattr__(self, "blackout", bo)
+        elif bo is not None and not isinstance(bo, Blackout):
+            raise ValueError(f"{src}.blackout: expected a table (start, frames), got {type(bo).__name__}")
 
     @property
     def active(self) -> bool:
@@ -575,6 +653,8 @@ class Degradations:
             del d["occluder"]
         else:
             d["occluder"] = {k: list(v) if isinstance(v, tuple) else v for k, v in d["occluder"].items()}
+        if self.blackout is None:
+            del d["blackout"]
         return d
 
     @classmethod
@@ -584,7 +664,7 @@ class Degradations:
 
 
 def apply_degradations(frame: dict, cameras: Sequence[Camera], joints: np.ndarray, deg: Degradations,
-                       rng: np.random.Generator) -> dict:
+                       rng: np.random.Generator, index: int | None = None) -> dict:
     """Apply ``deg`` to one frame of every camera (camera drops excepted: see :func:`drop_cameras`).
 
     Parameters
@@ -599,9 +679,11 @@ def apply_degradations(frame: dict, cameras: Sequence[Camera], joints: np.ndarra
     joints : (15, 3) ndarray
         This frame's joint centres, m (for the shadow).
     deg : Degradations
-        Applied per camera in the order shadow, occluder, holes, blobs, noise.
+        Applied per camera in the order blackout, shadow, occluder, holes, blobs, noise.
     rng : numpy.random.Generator
         Used per camera, in camera order: holes, blobs, then noise.
+    index : int, optional
+        The frame's index in the sequence; needed when ``deg`` has a blackout.
 
     Returns
     -------
@@ -617,13 +699,19 @@ def apply_degradations(frame: dict, cameras: Sequence[Camera], joints: np.ndarra
     if images.ndim != 4 or len(cameras) != images.shape[0] or sils.shape != images.shape[:3]:
         raise ValueError(f"apply_degradations: frame of shape {images.shape} / {sils.shape} does not match "
                          f"{len(cameras)} cameras")
+    if deg.blackout is not None and index is None:
+        raise ValueError("apply_degradations: a blackout needs the frame index (index=...)")
+    hidden = deg.blackout is not None and deg.blackout.covers(index)
     for c, cam in enumerate(cameras):
         img, sil = images[c], sils[c]
-        if deg.shadow:
+        if hidden:
+            img, sil = blackout(img, sil)
+        if deg.shadow and not hidden:
             img, sil = shadow_blob(img, sil, cam, joints, darkness=deg.shadow_darkness,
                                    foot_m=deg.shadow_foot_m, width_m=deg.shadow_width_m)
         if deg.occluder is not None:
-            img, sil = paint_occluder(img, sil, None if depth is None else depth[c], cam, deg.occluder)
+            # over an empty capture area the box is in front of everything
+            img, sil = paint_occluder(img, sil, None if depth is None or hidden else depth[c], cam, deg.occluder)
         if deg.holes:
             sil = silhouette_holes(sil, deg.holes, deg.hole_radius_px, rng)
         if deg.blobs:

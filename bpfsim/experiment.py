@@ -80,6 +80,10 @@ File format
     subject_mean = "population" # optional: the tracked subject's mean pose: "auto" (default: clips
                                 #   if any, else the population's mean), "clips", "population",
                                 #   "adaptive" (population mean adapted online; bpfsim/training.py)
+    init = "auto"               # optional: "gt" (default: the true pose of frame 0) or "auto" (from the
+                                #   evidence alone, tracker/init.py)
+    recover = true              # optional: hold while hidden, re-initialise when lost (tracker/health.py;
+                                #   default false)
 
 Paths naming inputs (``scene``, ``sequence``, ``models.dir``, the clips of
 ``models.activities``) are relative to the experiment file, or absolute.
@@ -153,6 +157,8 @@ class RunSpec:
     noise_cov: str = "full"
     refine_layers: int = 2
     subject_mean: str = "auto"
+    init: str = "gt"
+    recover: bool = False
 
 
 @dataclass(frozen=True)
@@ -400,7 +406,7 @@ def parse_experiment(text: str, path, output: Path | None = None) -> Experiment:
     for k, r in enumerate(runs_raw):
         t = _Table(path, f"run[{k}]", r)
         t.check_keys({"label", "method", "particles", "layers", "survival", "terms", "noise_cov", "refine_layers",
-                      "subject_mean"})
+                      "subject_mean", "init", "recover"})
         label = t.name("label")
         if label in labels:
             raise t.error("label", f"{label!r} is used by an earlier run; labels must be distinct")
@@ -419,6 +425,12 @@ def parse_experiment(text: str, path, output: Path | None = None) -> Experiment:
         noise_cov = t.get("noise_cov", (str,), "full")
         if noise_cov not in NOISE_COVS:
             raise t.error("noise_cov", f"must be one of {list(NOISE_COVS)}, got {noise_cov!r}")
+        from bpfsim.tracking import INITS
+
+        init = t.get("init", (str,), "gt")
+        if init not in INITS:
+            raise t.error("init", f"must be one of {list(INITS)}, got {init!r}")
+        recover = t.get("recover", (bool,), False)
         layers = t.integer("layers", 5, lo=1)
         if "refine_layers" in t.data and method != "hybrid":
             raise t.error("refine_layers", f"applies to method 'hybrid' only, not {method!r}")
@@ -428,7 +440,7 @@ def parse_experiment(text: str, path, output: Path | None = None) -> Experiment:
         runs.append(RunSpec(label=label, method=method, particles=t.integer("particles", 40, lo=1),
                             layers=layers, survival=t.number("survival", 0.5, lo=0.0, hi=1.0),
                             terms=terms, noise_cov=noise_cov, refine_layers=refine,
-                            subject_mean=_subject_mean(t)))
+                            subject_mean=_subject_mean(t), init=init, recover=recover))
     unknown = sorted(set(figures.runs or ()) - labels)
     if unknown:
         raise ValueError(f"{path}: figures.runs: no [[run]] is labelled {unknown[0]!r} "
@@ -858,7 +870,7 @@ def run_experiment(exp: Experiment, fresh: bool = False, progress: bool = True,
         config = RunConfig(method=r.method, particles=r.particles, layers=r.layers, survival=r.survival,
                            seed=seed, models=str(models_dir) if models_dir else None, terms=r.terms,
                            noise_cov=r.noise_cov, refine_layers=r.refine_layers, subject_mean=r.subject_mean,
-                           subject_clips=exp.subject_clips)
+                           subject_clips=exp.subject_clips, init=r.init, recover=r.recover)
         head = f"[track {k}/{len(jobs)}] {r.label} ({r.method} {r.particles}x{r.layers}) seed {seed}"
         if not fresh and _reusable(out, asdict(config), seq_path, n, newer):
             _say(progress, f"{head}: reusing {out}")

@@ -190,7 +190,7 @@ def prepare(spec) -> Prepared:
 
 
 def _post(frame: dict, cameras, joints_model, deg, rng, stats: GenerateStats, evidence=None,
-          image_format=("png", 90)):
+          image_format=("png", 90), index: int | None = None):
     """Stages 3-5 for one frame (runs in a worker thread)."""
     from bpfsim.degrade import apply_degradations
     from bpfsim.evidence import silhouette_and_edges
@@ -198,7 +198,7 @@ def _post(frame: dict, cameras, joints_model, deg, rng, stats: GenerateStats, ev
 
     t0 = time.perf_counter()
     if deg.active:
-        frame = apply_degradations(frame, cameras, joints_model, deg, rng)
+        frame = apply_degradations(frame, cameras, joints_model, deg, rng, index=index)
     t1 = time.perf_counter()
     sil, edges = silhouette_and_edges(frame["image"], frame["silhouette"], **(evidence.kwargs() if evidence else {}))
     t2 = time.perf_counter()
@@ -322,9 +322,10 @@ def generate(spec, out_path, *, frames: int | None = None, renderer=None, worker
                 jm = None if model_joints is None else model_joints[f]
                 if workers:
                     pending.append((f, pool.submit(_post, frame, cameras, jm, deg, prep.frame_rngs[f], stats,
-                                                          spec.evidence, fmt)))
+                                                          spec.evidence, fmt, f)))
                 else:
-                    pending.append((f, _Done(_post(frame, cameras, jm, deg, prep.frame_rngs[f], stats, spec.evidence, fmt))))
+                    pending.append((f, _Done(_post(frame, cameras, jm, deg, prep.frame_rngs[f], stats, spec.evidence, fmt,
+                                                   f))))
                 while len(pending) > workers:
                     write_oldest()
             while pending:

@@ -92,6 +92,12 @@ FRAME_SCHEMA = {
         "share_smooth": {"type": "object"},
         "activity": {"type": "string"},
         "label": {"type": "string"},
+        "health": {"type": "object", "description": "tracker.health.FrameHealth: state, foreground, outside, "
+                                                    "loglik, level"},
+        "init": {"type": "object", "description": "frame 0: how the run started (method gt|auto, root, heading)"},
+        "init_seconds": {"type": "number"},
+        "reinit": {"type": "object", "description": "a re-initialisation on this frame (tracker.init.reinitialise)"},
+        "reinit_seconds": {"type": "number"},
     },
 }
 
@@ -99,7 +105,7 @@ TRUTH_RGBA = (0.2, 0.8, 0.3, 0.5)
 ESTIMATE_RGBA = (1.0, 0.55, 0.1, 0.8)
 
 #: per-frame fields that measure time, not tracking: they differ between identical runs
-TIMING_FIELDS = ("seconds",)
+TIMING_FIELDS = ("seconds", "init_seconds", "reinit_seconds")
 
 #: topics copied verbatim from the sequence file (``/cam{i}/calibration`` for every camera, and ``/tf``)
 STATIC_TOPICS = ("/tf",)
@@ -276,6 +282,12 @@ class RunWriter:
             "activity": rec["activity"],
             "label": self.labels[t] if t < len(self.labels) else "",
         }
+        for key in ("health", "init", "reinit"):     # start, health signal, re-initialisations
+            if rec.get(key):
+                entry = dict(rec[key])
+                if "seconds" in entry:               # timings sit beside, in TIMING_FIELDS
+                    msg[f"{key}_seconds"] = float(entry.pop("seconds"))
+                msg[key] = entry
         self.out.write_json(self._frame, t_ns, msg, t)
         self.out.write_proto(self._joints, t_ns, joints_cloud(rec["joints"], ESTIMATE_RGBA, t_ns), t)
         self.out.write_proto(self._truth_joints, t_ns, joints_cloud(self.truth_joints[t], TRUTH_RGBA, t_ns), t)
@@ -477,6 +489,13 @@ def summarise(log: RunLog) -> dict:
                            [f["activity"] for f in log.frames], [f["label"] for f in log.frames],
                            int(round(smooth_s * fps)), log.run.get("model_names", ()), fps=fps)
     out.update(joint_errors(log))
+    cfg = log.run.get("config", {})
+    if log.frames and log.frames[0].get("init") and (cfg.get("init", "gt") != "gt" or cfg.get("recover")):
+        from bpfsim.tracking import recovery_summary
+
+        init = dict(log.frames[0]["init"], seconds=log.frames[0].get("init_seconds", 0.0))
+        out.update(recovery_summary(init, [f.get("health") for f in log.frames[1:]],
+                                    [f["reinit"] for f in log.frames if f.get("reinit")]))
     out["complete"] = log.complete
     if log.damage:
         out["damage"] = log.damage

@@ -4,9 +4,9 @@ This is the glue between the harness and :mod:`tracker`: it turns each frame
 of a sequence (silhouettes, edge maps, calibrations) into a
 :class:`tracker.weighting.Evidence`, builds the dispersion for the chosen
 method, runs :class:`tracker.apf.AnnealedPF` from the ground truth of the
-first frame (as the paper does), and scores every estimate against the
-MoCap ground truth: the HumanEva error, the mean distance (mm) over the 15
-joint centres.
+first frame (as the paper does; or from the evidence alone, below), and
+scores every estimate against the MoCap ground truth: the HumanEva error, the
+mean distance (mm) over the 15 joint centres.
 
 Methods
 -------
@@ -38,6 +38,23 @@ function's error terms (:data:`tracker.weighting.TERMS`; the paper's edge and
 silhouette terms by default, ``"coverage"`` adds the bidirectional silhouette
 term).
 
+Starting and recovering
+-----------------------
+``init="gt"`` (the paper's setting) starts from the true pose of frame 0;
+``init="auto"`` from the evidence alone (:func:`tracker.init.auto_start`: the
+visual hull places the root, the first :data:`HEADING_S` seconds of its motion
+give the heading, an annealed search seeded by the activity models' HMM state
+means -- or the neutral pose for APF without models -- finds the limbs).
+Every frame's health signal (:class:`tracker.health.HealthMonitor`: foreground
+against its level, the estimate's silhouette samples off the silhouettes, the
+best log-likelihood against its level) is recorded.  With ``recover=True`` a
+frame without the person (absent) is not filtered: the estimate is held, its
+root coasting on the last :data:`COAST_S` seconds' velocity; when the person
+reappears, or the signal says the track is lost, the same search runs again
+round the last good estimate (:func:`tracker.init.reinitialise`) and the filter
+restarts from it.  Starts and re-initialisations are in the run file
+(``init`` on frame 0, ``reinit`` on the frame, ``health`` on every frame).
+
 The result is a :class:`RunResult`; :mod:`bpfsim.runlog` writes it as MCAP.
 """
 
@@ -52,12 +69,22 @@ from bpfsim.plugin import is_plugin
 from tracker import body as B
 from tracker.apf import AnnealedPF
 from tracker.dynamics import check_noise_cov, noise_covariance
+from tracker.health import FrameHealth, HealthMonitor, coast, outside_share
+from tracker.init import reinitialise
 from tracker.weighting import DEFAULT_TERMS, Evidence, check_terms, log_weights
 
 __all__ = ["RunConfig", "RunResult", "track_sequence", "summarise_frames", "activity_accuracy", "switch_delay",
            "subject_mean_for", "LOST_MM"]
 
 METHODS = ("apf", "hmm", "hybrid")
+
+#: how a run starts: from the true pose of frame 0 (the paper), or from the evidence alone (tracker.init)
+INITS = ("gt", "auto")
+
+#: auto start: seconds of frames whose hull motion gives the heading (tracker.init.auto_start)
+HEADING_S = 0.25
+#: recovery: seconds of good estimates whose root velocity a hidden person coasts on
+COAST_S = 0.2
 
 
 @dataclass(frozen=True)
@@ -78,6 +105,8 @@ class RunConfig:
     subject_mean: str = "auto"         # tracked subject's mean pose: auto, clips, population, adaptive
     subject_clips: tuple = ()          # reference clips of the tracked subject (paths, or ACTIVITY=PATH)
     subject_adapt_s: float = 2.0       # adaptive: time constant of the online adaptation, s
+    init: str = "gt"                   # how the track starts: "gt" (true pose of frame 0) or "auto" (INITS)
+    recover: bool = False              # hold while the person is absent, re-initialise when lost (tracker.health)
 
     def __post_init__(self):
         if self.method not in METHODS and not is_plugin(self.method):
@@ -102,6 +131,11 @@ class RunConfig:
         if self.method == "hybrid" and not 1 <= self.refine_layers < self.layers:
             raise ValueError(f"hybrid needs 1 <= refine_layers < layers, got refine_layers={self.refine_layers}, "
                              f"layers={self.layers}")
+        if self.init not in INITS:
+            raise ValueError(f"unknown init {self.init!r}; choose one of {list(INITS)}")
+        if not isinstance(self.recover, (bool, np.bool_)):
+            raise ValueError(f"recover must be true or false, got {self.recover!r}")
+        object.__setattr__(self, "recover", bool(self.recover))
 
 
 @dataclass
@@ -146,11 +180,27 @@ class RunResult:
     config: RunConfig
     fps: float
     labels: list = field(default_factory=list)
+    init: dict = field(default_factory=dict)
+    health: list = field(default_factory=list)
+    reinits: list = field(default_factory=list)
 
     def summary(self) -> dict:
-        """Error statistics over the tracked frames (1..F-1), mm, and speed."""
-        return summarise_frames(self.error_mm, self.seconds, self.activity, self.labels,
-                                int(round(self.config.smooth_s * self.fps)), self.model_names, fps=self.fps)
+        """Error statistics over the tracked frames (1..F-1), mm, and speed; with ``init="auto"``
+        or ``recover``, how the run started and re-started (:func:`recovery_summary`)."""
+        out = summarise_frames(self.error_mm, self.seconds, self.activity, self.labels,
+                               int(round(self.config.smooth_s * self.fps)), self.model_names, fps=self.fps)
+        if self.config.init != "gt" or self.config.recover:     # the paper's setting keeps its summary
+            out.update(recovery_summary(self.init, self.health, self.reinits))
+        return out
+
+
+def recovery_summary(init: dict, health: list, reinits: list) -> dict:
+    """``init`` (how the run started: method, seconds), ``reinit_frames`` (frames re-initialised)
+    and ``absent_frames`` / ``lost_frames_health`` (frames the health signal called absent / lost)."""
+    states = [h.get("state") for h in health if h]
+    return {"init": dict(init), "reinit_frames": [int(r["frame"]) for r in reinits],
+            "absent_frames": int(sum(s == "absent" for s in states)),
+            "health_lost_frames": int(sum(s == "lost" for s in states))}
 
 
 #: a frame whose error exceeds this (mm) counts as lost
@@ -319,25 +369,68 @@ def track_sequence(sequence, config: RunConfig, P: np.ndarray | None = None,
     names = tuple(dyn.model_names)
     pf = AnnealedPF(dyn, config.particles, config.layers, config.survival, config.resampling, rng)
     x0 = np.asarray(sequence.gt_config[0], float)
-    pf.start(x0)
+    ev0 = Evidence(sequence.cameras, sequence.silhouettes[0], sequence.edges[0])
     # compile the weighting kernel outside the timed frames
-    log_weights(model, x0[None], Evidence(sequence.cameras, sequence.silhouettes[0], sequence.edges[0]))
+    log_weights(model, x0[None], ev0)
+    bank = _limb_bank(config, dyn) if config.init == "auto" or config.recover else None
+    init = {"method": "gt", "seconds": 0.0}
+    if config.init == "auto":
+        x0, init = _auto_start(sequence, config, bank, rng)
+    pf.start(x0)
+    monitor = HealthMonitor(float(sequence.fps))
+    monitor.start(ev0)
+    good, good_t = [x0], 0                       # recent trusted estimates, for coasting
+    n_coast = max(2, int(round(COAST_S * sequence.fps)) + 1)
+    health, reinits = [], []
 
     R, M = config.layers, len(names)
     n_smooth = max(1, int(round(config.smooth_s * sequence.fps)))
     cols = {k: [] for k in ("estimate", "joints", "error_mm", "ess", "beta", "max_loglik",
                             "share", "share_smooth", "activity", "seconds")}
     for t in range(F):
+        nan = np.full(R, np.nan)
         if t == 0:
-            est, nan = x0, np.full(R, np.nan)
+            est = x0
             rec = dict(ess=nan, beta=nan, max_loglik=nan, seconds=0.0,
-                       share=np.bincount(pf.labels, minlength=M) / config.particles)
+                       share=np.bincount(pf.labels, minlength=M) / config.particles,
+                       init=init, health=FrameHealth("ok", 1.0).to_dict())
         else:
             ev = Evidence(sequence.cameras, sequence.silhouettes[t], sequence.edges[t])
-            res = pf.step(partial(log_weights, model, evidence=ev, terms=config.terms))
-            est = res.estimate
-            rec = dict(ess=res.ess, beta=res.beta, max_loglik=res.max_loglik,
-                       seconds=res.seconds, share=res.share)
+            present, fg = monitor.presence(ev)
+            if config.recover and not present:      # nobody to track on: hold, coasting the root
+                est = coast(good, t - good_t)
+                rec = dict(ess=nan, beta=nan, max_loglik=nan, seconds=0.0, share=cols["share"][-1])
+                h = monitor.absent(fg)
+            else:
+                restart = config.recover and monitor.reappeared
+                if restart:
+                    h = FrameHealth("reappeared", fg)
+                    rec = dict(ess=nan, beta=nan, max_loglik=nan, seconds=0.0, share=cols["share"][-1])
+                else:
+                    res = pf.step(partial(log_weights, model, evidence=ev, terms=config.terms))
+                    est = res.estimate
+                    rec = dict(ess=res.ess, beta=res.beta, max_loglik=res.max_loglik,
+                               seconds=res.seconds, share=res.share)
+                    h = monitor.update(ev, fg, outside_share(model, est, ev), float(res.max_loglik[-1]))
+                    restart = config.recover and h.state == "lost"
+                if restart:                          # the same search, round the last good estimate
+                    r = reinitialise(model, ev, good[-1], rng, bank, terms=config.terms)
+                    if r is not None:
+                        event = {"frame": t, "after": h.state, "last_good_frame": int(good_t), **r.to_dict()}
+                        est = r.estimate
+                        pf.start(est)
+                        monitor.restarted()
+                        good, good_t = [est], t
+                        reinits.append(event)
+                        rec["reinit"] = event
+                        rec["seconds"] = float(rec["seconds"]) + r.seconds
+                        rec["share"] = np.bincount(pf.labels, minlength=M) / config.particles
+                    elif h.state == "reappeared":    # nobody near the last good estimate: hold
+                        est = coast(good, t - good_t)
+            if h.state == "ok":
+                good, good_t = (good + [est])[-n_coast:], t
+            rec["health"] = h.to_dict()
+            health.append(rec["health"])
         joints = B.joint_centres(model, est)[0]
         rec["estimate"], rec["joints"] = est, joints
         rec["error_mm"] = float(np.linalg.norm(joints - sequence.gt_joints[t], axis=-1).mean() * 1000.0)
@@ -350,4 +443,34 @@ def track_sequence(sequence, config: RunConfig, P: np.ndarray | None = None,
             on_frame(t, rec)
     arr = {k: np.asarray(v) for k, v in cols.items() if k != "activity"}
     return RunResult(**arr, activity=cols["activity"], model_names=names, config=config,
-                     fps=float(sequence.fps), labels=list(sequence.labels[:F]))
+                     fps=float(sequence.fps), labels=list(sequence.labels[:F]), init=init, health=health,
+                     reinits=reinits)
+
+
+def _limb_bank(config: RunConfig, dyn) -> np.ndarray:
+    """Limb poses (K, 22) rad that seed the evidence-only search (:func:`tracker.init.limb_bank`):
+    the activity models' HMM state means, centred on the tracked subject's mean when the method
+    has one, else the neutral standing pose (plain APF without models)."""
+    from tracker.init import limb_bank
+
+    if not config.models:
+        return limb_bank()
+    from tracker.activity import ActivityModels
+
+    hmm = getattr(dyn, "hmm", dyn)               # hybrid wraps the HMM dispersion
+    mean = getattr(hmm, "subject_mean", None)
+    return limb_bank(ActivityModels.load(config.models), mean)
+
+
+def _auto_start(sequence, config: RunConfig, bank, rng):
+    """Frame 0's pose from the evidence alone (:func:`tracker.init.auto_start`, the heading from the
+    first :data:`HEADING_S` seconds); returns ``(x0 (31,), init record)``."""
+    from tracker.init import auto_start
+
+    K = min(sequence.gt_config.shape[0], max(2, int(round(HEADING_S * sequence.fps)) + 1))
+    evs = [Evidence(sequence.cameras, sequence.silhouettes[k], sequence.edges[k]) for k in range(K)]
+    r = auto_start(sequence.body, evs, rng, bank, terms=config.terms)
+    if r is None:
+        raise ValueError(f"{getattr(sequence, 'path', 'sequence')}: frame 0: --init auto found nobody "
+                         "(the silhouettes agree nowhere on the floor)")
+    return r.estimate, {"method": "auto", "heading_frames": K, **r.to_dict()}

@@ -39,6 +39,13 @@ def add_parser(sub) -> None:
                         "population's mean; default), clips (an error without clips), population (the "
                         "training population's mean), adaptive (the population's mean, adapted online from "
                         "the tracker's estimates)")
+    p.add_argument("--init", choices=["gt", "auto"], default="gt",
+                   help="how the track starts: gt (the true pose of frame 0, the paper's setting; default) or "
+                        "auto (from the evidence alone: visual hull, heading from the first frames' motion, "
+                        "annealed search of the limbs; tracker/init.py)")
+    p.add_argument("--recover", action="store_true",
+                   help="watch the track's health (tracker/health.py): hold while the person is hidden, and "
+                        "start again round the last good estimate when the person reappears or is lost")
     p.add_argument("--seed", type=int, default=None, help="random seed (drawn and recorded if omitted)")
     p.add_argument("--frames", type=int_at_least(1), default=None, help="track only the first N frames")
     p.add_argument("-o", "--output", type=Path, required=True, help="run MCAP to write")
@@ -51,7 +58,7 @@ def run_tracking(sequence_path: Path, output: Path, method: str = "apf", models:
                  particles: int = 40, layers: int = 5, survival: float = 0.5, seed: int | None = None,
                  frames: int | None = None, quiet: bool = True, sequence=None, config=None,
                  terms=None, noise_cov: str = "full", refine_layers: int = 2, subject_clips=(),
-                 subject_mean: str = "auto") -> dict:
+                 subject_mean: str = "auto", init: str = "gt", recover: bool = False) -> dict:
     """Load -> track -> write; returns the run summary.
 
     ``sequence`` reuses a loaded sequence; ``config`` (a RunConfig) replaces
@@ -72,7 +79,7 @@ def run_tracking(sequence_path: Path, output: Path, method: str = "apf", models:
         config = RunConfig(method=method, particles=particles, layers=layers, survival=survival, seed=seed,
                            models=str(models) if models else None, noise_cov=noise_cov,
                            subject_clips=tuple(str(c) for c in subject_clips or ()), subject_mean=subject_mean,
-                           refine_layers=refine_layers,
+                           refine_layers=refine_layers, init=init, recover=recover,
                            terms=DEFAULT_TERMS if terms is None else terms)
     method, particles, layers, models = config.method, config.particles, config.layers, config.models
     from bpfsim.errors import InputError
@@ -130,6 +137,7 @@ def run(args) -> int:
                            args.layers, args.survival, args.seed, args.frames, quiet=args.quiet,
                            terms=None if args.terms is None else [t.strip() for t in args.terms.split(",") if t.strip()],
                            noise_cov=args.noise_cov, refine_layers=args.refine_layers,
-                           subject_clips=args.subject_clips or (), subject_mean=args.subject_mean)
+                           subject_clips=args.subject_clips or (), subject_mean=args.subject_mean,
+                           init=args.init, recover=args.recover)
     print_json(summary)
     return 0
