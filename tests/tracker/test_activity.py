@@ -217,12 +217,14 @@ def test_vectorised_and_per_particle_synthesis_agree(models, r):
     # so that the model allocation of the annealing layers is exercised both ways
     x = gt[np.arange(n) % 40 + 10]
     x[::4] = jog[np.arange(n)[::4] % 40 + 10]
-    # a two-step history of far-apart poses, a jogging then a walking one, so that using E[x_{t-1}]
-    # where a rule needs E[x_{t-2}] (or the reverse) changes the draws (consecutive frames would hide it)
-    x_prev2, x_prev1 = jog[30], gt[9]
+    # a two-step history of far-apart poses, a walking then a jogging one, and walking particles
+    # 4-7 frames after the walking pose: layer R's state must follow E[x_{t-2}]'s, so using E[x_{t-1}]
+    # there (or the reverse) changes the draws (consecutive frames would hide it)
+    x[np.arange(n) % 4 != 0] = gt[np.arange(n)[np.arange(n) % 4 != 0] % 4 + 13]
+    x_prev2, x_prev1 = gt[9], jog[30]
     dyn = HMMDynamics(models, mu)
     dyn.reset(x_prev2)
-    dyn.end_frame(x_prev1)                          # E[x_{t-2}] = jog[30], E[x_{t-1}] = gt[9]
+    dyn.end_frame(x_prev1)                          # E[x_{t-2}] = gt[9], E[x_{t-1}] = jog[30]
     xv, lv = dyn.disperse(x, np.zeros(n, int), r, 5, 0.5, np.random.default_rng(10))
     xr, lr = _reference_disperse(models, mu, x_prev2, x_prev1, x, r, 5, 0.5, np.random.default_rng(11))
     zv, zr = space.to_features(xv, mu), space.to_features(xr, mu)
