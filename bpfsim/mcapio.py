@@ -203,12 +203,15 @@ class McapContent:
         False when the file ends before MCAP's footer (a killed run).
     error : str
         Why reading stopped early, if it did.
+    topics : set of str
+        Every channel's topic seen, kept or not (what kind of file it is).
     """
 
     metadata: dict = field(default_factory=dict)
     messages: dict = field(default_factory=dict)
     complete: bool = True
     error: str = ""
+    topics: set = field(default_factory=set)
 
 
 def read_mcap(path, topics=None, decode_proto: bool = True) -> McapContent:
@@ -239,6 +242,7 @@ def read_mcap(path, topics=None, decode_proto: bool = True) -> McapContent:
                     schemas[rec.id] = rec
                 elif isinstance(rec, Channel):
                     channels[rec.id] = rec
+                    out.topics.add(rec.topic)
                 elif isinstance(rec, Metadata):
                     out.metadata[rec.name] = {k: _maybe_json(v) for k, v in rec.metadata.items()}
                 elif isinstance(rec, Message):

@@ -396,9 +396,9 @@ def read_run(path, scene: bool = False) -> RunLog:
     run = c.metadata.get("run")
     if run is None:
         what = f" ({c.error})" if c.error else ""
-        if "sequence" in c.metadata:
+        if "sequence" in c.metadata or "/gt/config" in c.topics:
             state = "cut short or damaged" + (what or " (no MCAP footer)") if (c.error or not c.complete) else "whole"
-            raise InputError(f"{path}: a sequence file, not a run file; it is {state}")
+            raise InputError(f"{path}: a sequence file (it has /gt/config), not a run file; it is {state}")
         raise InputError(f"{path}: not a bpf run file: no readable 'run' metadata record{what}")
     if not isinstance(run, dict) or not isinstance(run.get("config", {}), dict):
         raise InputError(f"{path}: run metadata: expected a JSON object with a 'config' object")

@@ -51,6 +51,8 @@ def clip_summary(clip_path: Path, asf: Path | None = None, fps: float | None = N
 
 
 def run_show(args) -> int:
+    if not args.clip.is_file():
+        raise FileNotFoundError(f"{args.clip}: no such clip file")
     s = clip_summary(args.clip, args.asf, args.fps)
     if args.json:
         print(json.dumps(s))
@@ -72,6 +74,8 @@ def run_export(args) -> int:
     from bpfsim.cli import check_output
 
     check_output(args.output, [args.clip, args.asf], args.force, "BVH file")
+    if not args.clip.is_file():
+        raise FileNotFoundError(f"{args.clip}: no such clip file")
     clip = load_clip(args.clip, asf=args.asf)                                # load
     if args.skip_glitches:
         clip = clip.slice(first_clean_frame(clip), clip.n_frames)
