@@ -37,6 +37,11 @@ def run(args) -> int:
     from bpfsim.scene import load_scene
 
     check_output(args.output, [args.scene], args.force, "sequence file")
+    stale = args.output.with_name(f".{args.output.name}.partial")
+    if stale.exists():
+        import sys
+
+        print(f"bpfsim: replacing {stale}, left by an earlier generate that did not finish", file=sys.stderr)
     spec = load_scene(args.scene)                                   # load
     stats = GenerateStats()
     out = generate(spec, args.output, frames=args.frames, workers=args.workers,   # render -> write
