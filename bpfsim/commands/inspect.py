@@ -97,6 +97,12 @@ def run(args) -> int:
         worst = sorted(((j, v) for j, v in s["per_joint_mm"].items() if v is not None), key=lambda kv: -kv[1])[:3]
         print("worst joints " + ", ".join(f"{j} {v:.1f} mm" for j, v in worst))
     print(f"lost frames  {s['lost_frames']} (error > 150 mm)")
+    if "init" in s:                               # --init auto / --recover (tracker/init.py, tracker/health.py)
+        init = s["init"]
+        how = "true pose of frame 0" if init.get("method") == "gt" else "from the evidence alone"
+        print(f"start        {init.get('method')} ({how}), {init.get('seconds') or 0.0:.2f} s")
+        print(f"recovery     {s['absent_frames']} frames absent, {s['health_lost_frames']} lost; re-initialised at "
+              + (", ".join(f"frame {k}" for k in s["reinit_frames"]) or "no frame"))
     if s.get("fps") is not None:
         print(f"speed        {s['fps']:.1f} frames/s (filter only)")
     if "activity_accuracy" in s:

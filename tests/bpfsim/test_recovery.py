@@ -59,9 +59,10 @@ def test_blackout_table_is_checked():
             parse_scene(base + "\n[degradations.blackout]\n" + extra, SCENES / "x.toml")
 
 
-def test_blackout_triggers_exactly_one_reinitialisation_logged_in_the_run_file(blackout_seq, tmp_path):
+def test_blackout_triggers_exactly_one_reinitialisation_logged_in_the_run_file(blackout_seq, tmp_path, capsys):
     """With --recover, the 10 hidden frames are held (health 'absent') and the frame the person
-    reappears on re-initialises, once; the run file logs both.  Without it, nothing re-starts."""
+    reappears on re-initialises, once; the run file logs both, and inspect shows them.  Without
+    it, nothing re-starts."""
     from bpfsim.commands.track import run_tracking
     from bpfsim.runlog import read_run, summarise
 
@@ -82,6 +83,12 @@ def test_blackout_triggers_exactly_one_reinitialisation_logged_in_the_run_file(b
     assert log.frames[START + FRAMES]["error_mm"] < 100.0
     # held while hidden: the estimate does not wander (measured < 80 mm; unheld > 150 mm)
     assert max(f["error_mm"] for f in log.frames[START:START + FRAMES]) < 120.0
+
+    from bpfsim.cli import main
+
+    assert main(["inspect", str(out)]) == 0
+    shown = capsys.readouterr().out
+    assert f"re-initialised at frame {START + FRAMES}" in shown and f"{FRAMES} frames absent" in shown
 
     plain = run_tracking(path, tmp_path / "plain.mcap", method="apf", particles=20, layers=3, seed=1, sequence=seq)
     assert "reinit_frames" not in plain
