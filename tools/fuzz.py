@@ -306,7 +306,12 @@ def classify(fmt: str, path: Path, info: dict) -> tuple[str, str]:
         tb = traceback.extract_tb(exc.__traceback__)[-1]
         return "raw", f"{type(exc).__name__}: {str(exc)[:150]} ({Path(tb.filename).name}:{tb.lineno})"
     why = check(fmt, value, info)
-    return ("bad", why) if why else ("accepted", "")
+    if why:
+        return "bad", why
+    if fmt == "run-mcap":        # what the reader said about the file
+        log = value[0]
+        return "accepted", "complete, original frames" if log.complete else "reported damaged or incomplete"
+    return "accepted", ""
 
 
 # ---------------------------------------------------------------------------- workers
@@ -349,6 +354,7 @@ def run_format(fmt: str, seed_dir: Path, info: dict, cases: int, seed: int = 0, 
     work = Path(tempfile.mkdtemp(prefix=f"fuzz-{fmt}-"))
     ctx = mp.get_context("fork")
     counts = {k: 0 for k in OUTCOMES}
+    notes: dict = {}
     details: dict = {k: [] for k in FAILURES}
     original = b"" if fmt == "models" else (seed_dir / info["file"]).read_bytes()
 
@@ -379,6 +385,8 @@ def run_format(fmt: str, seed_dir: Path, info: dict, cases: int, seed: int = 0, 
                 proc.join()
                 proc, conn = start()
             counts[outcome] += 1
+            if outcome == "accepted" and detail:
+                notes[detail] = notes.get(detail, 0) + 1
             if outcome in FAILURES and len(details[outcome]) < examples:
                 keep = work.parent / f"fuzz-{fmt}-{outcome}-{k}{path.suffix}"
                 if path.is_file():
@@ -394,7 +402,7 @@ def run_format(fmt: str, seed_dir: Path, info: dict, cases: int, seed: int = 0, 
         if proc.is_alive():
             proc.kill()
         shutil.rmtree(work, ignore_errors=True)
-    return {"counts": counts, "details": {k: v for k, v in details.items() if v}}
+    return {"counts": counts, "details": {k: v for k, v in details.items() if v}, "accepted": notes}
 
 
 def table(results: dict) -> str:
@@ -430,7 +438,9 @@ def main(argv=None) -> int:
         t0 = time.monotonic()
         results[fmt] = run_format(fmt, seed_dir, seeds[fmt], a.cases, a.seed, a.timeout)
         results[fmt]["seconds"] = round(time.monotonic() - t0, 1)
-        print(f"[fuzz] {fmt}: {results[fmt]['counts']} in {results[fmt]['seconds']} s", file=sys.stderr, flush=True)
+        print(f"[fuzz] {fmt}: {results[fmt]['counts']} in {results[fmt]['seconds']} s"
+              + (f"; accepted: {results[fmt]['accepted']}" if results[fmt]["accepted"] else ""),
+              file=sys.stderr, flush=True)
         for outcome, lines in results[fmt]["details"].items():
             for line in lines:
                 print(f"[fuzz]   {outcome}: {line}", file=sys.stderr)
