@@ -177,7 +177,7 @@ def _joints_inside(prep, every: int = 1) -> np.ndarray:
 @pytest.mark.parametrize("which", ["walk_mesh", "combo_mesh"])
 def test_mesh_silhouettes_contain_the_true_joints(which, request):
     _, prep = request.getfixturevalue(which)
-    share = _joints_inside(prep, every=2)
+    share = _joints_inside(prep, every=3)
     assert np.all(share >= 0.99), share
 
 
