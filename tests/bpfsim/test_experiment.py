@@ -137,7 +137,7 @@ def test_unknown_key_names_file_and_key(tmp_path, text, key):
 
 
 @pytest.mark.parametrize("text, needle", [
-    (GOOD.replace('"apf"', '"pf"'), "run[0].method: must be 'apf' or 'hmm'"),
+    (GOOD.replace('"apf"', '"pf"'), "run[0].method: must be one of"),
     (GOOD.replace("seeds = [1]\n", ""), "missing required key 'seeds'"),
     (GOOD.replace("seeds = [1]", "seeds = [1, 1]"), "seeds: must be distinct"),
     (GOOD.replace("seeds = [1]", "seeds = [-1]"), "seeds[0]: must be an integer >= 0"),
@@ -161,13 +161,17 @@ def test_bad_values_name_file_and_key(tmp_path, text, needle):
 
 
 def test_shipped_experiment_files_parse():
-    for name, particles in (("fig1-walk", 20), ("fig23-combo", 40), ("fig1-walk-degraded", 20)):
+    for name, particles, hybrid in (("fig1-walk", 20, True), ("fig23-combo", 40, True),
+                                    ("fig1-walk-degraded", 20, False)):
         exp = load_experiment(SCENES / f"{name}.toml")
         assert exp.name == name and exp.seeds == (1, 2, 3, 4, 5) and exp.output == Path("out") / name
-        assert [(r.method, r.particles, r.layers) for r in exp.runs] == [("apf", particles, 5), ("hmm", particles, 5)] * 3
-        assert [r.terms[-1] for r in exp.runs] == ["silhouette"] * 4 + ["coverage"] * 2
-        assert [r.noise_cov for r in exp.runs] == ["full"] * 2 + ["diagonal"] * 2 + ["full"] * 2
-        assert exp.figures.runs == ("apf-diag", "hmm-diag")         # the figures show the paper's pair
+        extra = 2 if hybrid else 0         # hybrid-diag and hybrid-cov
+        assert [(r.method, r.particles, r.layers) for r in exp.runs] == \
+            [("apf", particles, 5), ("hmm", particles, 5)] * 3 + [("hybrid", particles, 5)] * extra
+        assert [r.terms[-1] for r in exp.runs] == ["silhouette"] * 4 + ["coverage"] * 2 + ["silhouette", "coverage"][:extra]
+        assert [r.noise_cov for r in exp.runs] == ["full"] * 2 + ["diagonal"] * 2 + ["full"] * 2 + ["diagonal", "full"][:extra]
+        # the figures show the paper's pair (and the hybrid where it runs)
+        assert exp.figures.runs == ("apf-diag", "hmm-diag") + (("hybrid-diag",) if hybrid else ())
         assert exp.scene.is_file() and exp.pca_floor
 
 
