@@ -376,6 +376,7 @@ def track_sequence(sequence, config: RunConfig, P: np.ndarray | None = None,
     init = {"method": "gt", "seconds": 0.0}
     if config.init == "auto":
         x0, init = _auto_start(sequence, config, bank, rng)
+        x0 = _onto_activity_space(dyn, x0)
     pf.start(x0)
     monitor = HealthMonitor(float(sequence.fps))
     monitor.start(ev0)
@@ -417,7 +418,7 @@ def track_sequence(sequence, config: RunConfig, P: np.ndarray | None = None,
                     r = reinitialise(model, ev, good[-1], rng, bank, terms=config.terms)
                     if r is not None:
                         event = {"frame": t, "after": h.state, "last_good_frame": int(good_t), **r.to_dict()}
-                        est = r.estimate
+                        est = _onto_activity_space(dyn, r.estimate)
                         pf.start(est)
                         monitor.restarted()
                         good, good_t = [est], t
@@ -460,6 +461,17 @@ def _limb_bank(config: RunConfig, dyn) -> np.ndarray:
     hmm = getattr(dyn, "hmm", dyn)               # hybrid wraps the HMM dispersion
     mean = getattr(hmm, "subject_mean", None)
     return limb_bank(ActivityModels.load(config.models), mean)
+
+
+def _onto_activity_space(dyn, x: np.ndarray) -> np.ndarray:
+    """``x`` (31,) with its limbs' off-activity-space residual removed, for the hybrid dispersion
+    (:class:`tracker.hybrid.HybridDynamics`), which hands the start's residual on from frame to
+    frame: a searched start's residual is search noise, not a correction.  Other methods: ``x``."""
+    if not hasattr(dyn, "residual"):
+        return x
+    x = np.array(x, float)
+    x[B.LIMB_INDEX] -= dyn.residual(x[None])[0]
+    return x
 
 
 def _auto_start(sequence, config: RunConfig, bank, rng):
