@@ -287,24 +287,35 @@ def activity_accuracy(activity: list, labels: list, margin: int,
     return float(np.mean(np.asarray(activity)[keep] == lab[keep]))
 
 
-def sequence_clips(sequence) -> list[str]:
-    """Paths of the MoCap clips a sequence was made from (resolved against its scene file)."""
+def _scene_relative(scene: dict, rel: str) -> str:
+    """``rel``, a path relative to the scene file's folder, as a path that exists from here.
+
+    A sequence records its scene's path as it was given to ``generate`` (often relative to
+    the folder it ran in, e.g. ``scenes/walk-s16.toml``): resolved against the current folder
+    first, then against the project root, so tracking from another folder finds the same
+    clips instead of silently falling back to the population's mean pose."""
     from pathlib import Path
 
-    scene = sequence.scene or {}
     base = Path(scene.get("path") or ".").parent
-    return [str(base / c["path"]) for c in scene.get("clips", [])]
+    here = base / rel
+    if here.exists() or base.is_absolute():
+        return str(here)
+    root = Path(__file__).resolve().parents[1] / base / rel
+    return str(root) if root.exists() else str(here)
+
+
+def sequence_clips(sequence) -> list[str]:
+    """Paths of the MoCap clips a sequence was made from (resolved against its scene file)."""
+    scene = sequence.scene or {}
+    return [_scene_relative(scene, c["path"]) for c in scene.get("clips", [])]
 
 
 def sequence_reference_clips(sequence) -> list[str]:
     """The scene's ``[subject] reference_clips`` (paths resolved against its scene file)."""
-    from pathlib import Path
-
     scene = sequence.scene or {}
-    base = Path(scene.get("path") or ".").parent
     refs = (scene.get("subject") or {}).get("reference_clips") or []
-    return [str(base / c) if "=" not in str(c) else f"{c.split('=', 1)[0]}={base / c.split('=', 1)[1]}"
-            for c in refs]
+    return [_scene_relative(scene, c) if "=" not in str(c)
+            else f"{c.split('=', 1)[0]}={_scene_relative(scene, c.split('=', 1)[1])}" for c in refs]
 
 
 def subject_mean_for(config: RunConfig, sequence, models, with_source: bool = False):

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+from pathlib import Path
 from types import SimpleNamespace
 
 import numpy as np
@@ -48,3 +49,17 @@ def test_bad_reference_clips_name_the_key(extra, needle):
 def test_unknown_subject_mean_mode_is_refused():
     with pytest.raises(ValueError, match="unknown subject mean"):
         RunConfig(subject_mean="mine")
+
+
+def test_scene_clips_are_found_from_another_folder(tmp_path, monkeypatch):
+    """A sequence generated from the project root records 'scenes/walk-s16.toml'; tracking it from
+    elsewhere must still find its clips (else the subject's mean silently becomes the population's)."""
+    from bpfsim.tracking import sequence_clips, sequence_reference_clips
+
+    seq = SimpleNamespace(scene={"path": "scenes/walk-s16.toml", "clips": [{"path": "cmu/16_15.amc"}],
+                                 "subject": {"reference_clips": ["cmu/16_16.amc", "walk=cmu/16_21.amc"]}})
+    monkeypatch.chdir(tmp_path)
+    (clip,) = sequence_clips(seq)
+    assert Path(clip).is_file() and Path(clip).name == "16_15.amc"
+    refs = sequence_reference_clips(seq)
+    assert Path(refs[0]).is_file() and refs[1].startswith("walk=") and Path(refs[1][5:]).is_file()
