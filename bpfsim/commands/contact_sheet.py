@@ -15,7 +15,7 @@ from __future__ import annotations
 
 from pathlib import Path
 
-from bpfsim.cli import int_at_least
+from bpfsim.cli import add_force, check_output, int_at_least
 
 
 _frame_index = int_at_least(0, "a frame index")
@@ -31,6 +31,7 @@ def add_parser(sub) -> None:
     p.add_argument("-o", "--output", type=Path, required=True, help="PNG to write")
     p.add_argument("--no-joints", action="store_true", help="do not draw the ground-truth joints")
     p.add_argument("--no-cones", action="store_true", help="do not draw the tracker's cones")
+    add_force(p)
     p.set_defaults(func=run)
 
 
@@ -41,6 +42,7 @@ def run(args) -> int:
     from bpfsim.seqio import read_frame
     from tracker.camera import project_all
 
+    check_output(args.output, [args.sequence], args.force, "contact sheet")
     fr = read_frame(args.sequence, args.frame)                                   # load
     uv = outlines = None
     if not args.no_joints:                                                       # project

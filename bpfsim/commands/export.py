@@ -16,6 +16,8 @@ from __future__ import annotations
 
 from pathlib import Path
 
+from bpfsim.cli import add_force, check_output
+
 DEFAULT_FORMATS = "opencv,easymocap,pose2sim"
 
 
@@ -29,6 +31,7 @@ def add_parser(sub) -> None:
                    help="comma-separated, from opencv, easymocap, pose2sim, images (default for a sequence: "
                         f"{DEFAULT_FORMATS}; for a run: none)")
     p.add_argument("--bvh", action="store_true", help="run files: write the tracked motion as motion.bvh")
+    add_force(p)
     p.set_defaults(func=run)
 
 
@@ -38,6 +41,9 @@ def run(args) -> int:
 
     if not args.file.is_file():
         raise FileNotFoundError(f"{args.file}: no such file")
+    # an empty folder (or none) is fine to write into; one with files needs --force
+    empty = not args.output.exists() or (args.output.is_dir() and not any(args.output.iterdir()))
+    check_output(args.output, [args.file], args.force or empty, "export folder")
     if _is_sequence(args.file):                                             # load -> write
         written = export_sequence(args.file, args.output, parse_formats(args.format or DEFAULT_FORMATS))
     else:

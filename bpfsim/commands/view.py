@@ -22,11 +22,14 @@ import subprocess
 import sys
 from pathlib import Path
 
+from bpfsim.cli import add_force, check_output
+
 
 def add_parser(sub) -> None:
     p = sub.add_parser("view", help="convert a sequence or run file to a Rerun recording (.rrd; needs rerun-sdk)")
     p.add_argument("file", type=Path, help="sequence or run MCAP")
     p.add_argument("-o", "--output", type=Path, default=None, help="recording to write (default FILE.rrd)")
+    add_force(p)
     p.set_defaults(func=run)
 
 
@@ -67,6 +70,8 @@ def convert(path: Path, output: Path) -> Path:
 
 
 def run(args) -> int:
-    out = convert(args.file, args.output or args.file.with_suffix(".rrd"))
+    output = args.output or args.file.with_suffix(".rrd")
+    check_output(output, [args.file], args.force, "recording")
+    out = convert(args.file, output)
     print(f"wrote {out} ({out.stat().st_size / 1e6:.1f} MB); open it with: rerun {out}")
     return 0

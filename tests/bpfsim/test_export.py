@@ -187,3 +187,18 @@ def test_mocap_export_writes_a_clip_as_bvh(tmp_path, capsys):
         root.loadPose(f)
         got = np.array([np.array(root.filter(n)[0].PositionWorld, float) / 100.0 for n in names])
         np.testing.assert_allclose(got, clip.global_positions()[f, [clip.index(n) for n in names]], rtol=0, atol=1e-5)
+
+
+def test_export_and_contact_sheet_do_not_overwrite_without_force(regress_seq, tmp_path):
+    out = tmp_path / "exp"
+    assert main(["export", str(regress_seq.path), "-o", str(out), "--format", "opencv"]) == 0
+    before = {p: p.read_bytes() for p in out.rglob("*") if p.is_file()}
+    assert main(["export", str(regress_seq.path), "-o", str(out), "--format", "opencv"]) == 2
+    assert {p: p.read_bytes() for p in out.rglob("*") if p.is_file()} == before
+    assert main(["export", str(regress_seq.path), "-o", str(out), "--format", "opencv", "--force"]) == 0
+    sheet = tmp_path / "sheet.png"
+    sheet.write_bytes(b"keep")
+    assert main(["contact-sheet", str(regress_seq.path), "-o", str(sheet)]) == 2
+    assert sheet.read_bytes() == b"keep"
+    assert main(["contact-sheet", str(regress_seq.path), "-o", str(sheet), "--force"]) == 0
+    assert sheet.read_bytes()[:4] == b"\x89PNG"
