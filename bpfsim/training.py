@@ -497,6 +497,28 @@ def cached_array(name: str, inputs, settings: str, compute: Callable[[], np.ndar
     return value
 
 
+def _clean_leftovers(d: Path) -> list[Path]:
+    """Deal with what a save killed part-way left beside model folder ``d``, and say so on stderr.
+
+    ``.NAME.partial-*`` folders are never complete models: removed.  A ``.NAME.old-*`` folder
+    is the previous models moved aside: put back when ``d`` itself is missing (the kill fell
+    between the two renames), else removed.  Returns the leftovers found.
+    """
+    import shutil
+    import sys
+
+    found = sorted(d.parent.glob(f".{d.name}.partial-*")) + sorted(d.parent.glob(f".{d.name}.old-*"))
+    for p in found:
+        if p.name.startswith(f".{d.name}.old-") and not d.exists() and (p / "manifest.json").is_file():
+            os.replace(p, d)
+            print(f"{d}: restored the previous models from {p.name}, left by an interrupted save",
+                  file=sys.stderr)
+        else:
+            shutil.rmtree(p, ignore_errors=True)
+            print(f"{d}: removed {p.name}, left by an interrupted save", file=sys.stderr)
+    return found
+
+
 def save_models(models: ActivityModels, directory, force: bool = False) -> Path:
     """Save activity models so that a reader never sees a half-written or mixed set.
 
@@ -505,7 +527,9 @@ def save_models(models: ActivityModels, directory, force: bool = False) -> Path:
     is renamed aside, the new one renamed into place, and the old one
     removed.  An error or a kill during the save leaves the previous folder
     untouched (the temporary one is removed on an error; after a kill it is
-    a hidden ``.partial`` folder, never mistaken for the models).
+    a hidden ``.partial`` folder, never mistaken for the models, which the next
+    save removes and names on stderr; a kill between the two renames leaves the
+    previous models as ``.NAME.old-*``, which the next save puts back first).
 
     Parameters
     ----------
@@ -526,6 +550,8 @@ def save_models(models: ActivityModels, directory, force: bool = False) -> Path:
     from bpfsim.errors import InputError
 
     d = Path(directory)
+    if d.parent.is_dir():
+        _clean_leftovers(d)            # first: a restored previous set is an existing output
     if d.exists() and not force:
         raise InputError(f"{d}: exists; pass --force to replace it")
     if d.exists() and not (d / "manifest.json").is_file():

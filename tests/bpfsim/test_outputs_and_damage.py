@@ -254,3 +254,27 @@ def test_a_train_killed_during_its_save_leaves_the_previous_models(small_models,
         save_models(models, target)
     with pytest.raises(ValueError, match="not an activity-model folder"):
         save_models(models, tmp_path / "..", force=True)
+
+
+def test_leftovers_of_a_hard_killed_save_are_dealt_with_and_named(small_models, tmp_path, capsys):
+    """A kill the process cannot catch leaves hidden folders: the next save removes the partial one,
+    puts back the previous models moved aside, and names both on stderr."""
+    import shutil
+
+    from bpfsim.training import save_models
+    from tracker.activity import ActivityModels
+
+    models = ActivityModels.load(small_models)
+    target = tmp_path / "models"
+    save_models(models, target)
+    before = {p.name: p.read_bytes() for p in target.iterdir()}
+    # killed between the two renames: the previous set is aside, a new one half-written
+    shutil.move(target, tmp_path / ".models.old-x1")
+    (tmp_path / ".models.partial-x2").mkdir()
+    (tmp_path / ".models.partial-x2" / "space.npz").write_bytes(b"half")
+    with pytest.raises(ValueError, match="exists; pass --force"):
+        save_models(models, target)                   # the restored set is not overwritten without force
+    err = capsys.readouterr().err
+    assert ".models.old-x1" in err and ".models.partial-x2" in err
+    assert {p.name: p.read_bytes() for p in target.iterdir()} == before
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["models"]
