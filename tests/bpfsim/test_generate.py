@@ -160,7 +160,7 @@ def test_cli_generate_and_contact_sheet(tmp_path, capsys):
     assert main(["contact-sheet", str(out), "--frame", "2", "-o", str(sheet)]) == 0
     img = cv2.imread(str(sheet))
     assert img.shape[0] > 4 * 122 and img.shape[1] > 3 * 164
-    assert main(["contact-sheet", str(out), "--frame", "3", "-o", str(sheet)]) == 2
+    assert main(["contact-sheet", str(out), "--frame", "3", "-o", str(sheet), "--force"]) == 2
     assert "frame must be in 0..2" in capsys.readouterr().err
     # offline inspection of the sequence: metadata only, the same facts as the full reader
     assert main(["inspect", str(out), "--json"]) == 0
