@@ -67,6 +67,9 @@ File format
     drop_cameras = ["C3"]        #   cameras removed from the rig
     [degradations.occluder]      #   a static box in the capture area
     centre_xy = [1.0, 0.5]
+    [degradations.blackout]      #   the person hidden in every camera (background-only images,
+    start = 40                   #   empty silhouettes) for frames start .. start + frames - 1
+    frames = 10
 
     [evidence]                   # optional: fields of bpfsim.evidence.EvidenceSpec, e.g.
     pre_blur = 1.5               #   Gaussian pre-smoothing of the grey image, px (default 0)
