@@ -525,6 +525,27 @@ def blackout(image: np.ndarray, silhouette: np.ndarray) -> tuple[np.ndarray, np.
 # configuration
 # ---------------------------------------------------------------------------
 
+def _sub_table(cls, value, key: str, src: str, required: bool = False):
+    """``value`` as a ``cls`` (a frozen dataclass): a scene file's table is checked key by key
+    (unknown keys, and with ``required`` missing ones, named as ``src.key.name``) and built;
+    an instance or None passes; anything else is refused."""
+    names = [f.name for f in fields(cls)]
+    if isinstance(value, dict):  # straight from a scene file's table
+        bad = sorted(set(value) - set(names))
+        if bad:
+            raise ValueError(f"{src}.{key}.{bad[0]}: unknown key ({key}: {', '.join(names)})")
+        missing = [k for k in names if k not in value] if required else []
+        if missing:
+            raise ValueError(f"{src}.{key}.{missing[0]}: required ({key}: {', '.join(names)})")
+        try:
+            return cls(**value)
+        except ValueError as exc:
+            raise ValueError(f"{src}.{exc}") from None
+    if value is not None and not isinstance(value, cls):
+        raise ValueError(f"{src}.{key}: expected a table ({', '.join(names)}), got {type(value).__name__}")
+    return value
+
+
 @dataclass(frozen=True)
 class Degradations:
     """Which degradations are on, with their parameters (all off by default).
@@ -606,36 +627,8 @@ class Degradations:
             if isinstance(dc, str) or not isinstance(dc, (list, tuple)) or not all(isinstance(n, str) for n in dc):
                 raise ValueError(f"{src}.drop_cameras: expected a list of camera names, got {dc!r}")
             object.__setattr__(self, "drop_cameras", tuple(dc) or None)
-        occ = self.occluder
-        if isinstance(occ, dict):  # straight from a scene file's table
-            onames = [f.name for f in fields(Occluder)]
-            bad = sorted(set(occ) - set(onames))
-            if bad:
-                raise ValueError(f"{src}.occluder.{bad[0]}: unknown key (occluder: {', '.join(onames)})")
-            try:
-                occ = Occluder(**occ)
-            except ValueError as exc:
-                raise ValueError(f"{src}.{exc}") from None
-            object.__setattr__(self, "occluder", occ)
-        elif occ is not None and not isinstance(occ, Occluder):
-            raise ValueError(f"{src}.occluder: expected a table (centre_xy, size_xy, height_m, colour), "
-                             f"got {type(occ).__name__}")
-        bo = self.blackout
-        if isinstance(bo, dict):  # straight from a scene file's table
-            bnames = [f.name for f in fields(Blackout)]
-            bad = sorted(set(bo) - set(bnames))
-            if bad:
-                raise ValueError(f"{src}.blackout.{bad[0]}: unknown key (blackout: {', '.join(bnames)})")
-            missing = [k for k in bnames if k not in bo]
-            if missing:
-                raise ValueError(f"{src}.blackout.{missing[0]}: required (blackout: {', '.join(bnames)})")
-            try:
-                bo = Blackout(**bo)
-            except ValueError as exc:
-                raise ValueError(f"{src}.{exc}") from None
-            object.__setattr__(self, "blackout", bo)
-        elif bo is not None and not isinstance(bo, Blackout):
-            raise ValueError(f"{src}.blackout: expected a table (start, frames), got {type(bo).__name__}")
+        object.__setattr__(self, "occluder", _sub_table(Occluder, self.occluder, "occluder", src))
+        object.__setattr__(self, "blackout", _sub_table(Blackout, self.blackout, "blackout", src, required=True))
 
     @property
     def active(self) -> bool:

@@ -109,17 +109,24 @@ def check_render_inputs(model: BodyModel, x, cameras: Sequence[Camera]) -> tuple
         x = x[0]
     if x.shape != (N_DOF,) or not np.all(np.isfinite(x)):
         raise ValueError(f"render: x must be one finite configuration of shape ({N_DOF},), got shape {x.shape}")
+    cameras, size = _check_cameras(cameras, "render")
+    return x, cameras, size
+
+
+def _check_cameras(cameras, what: str):
+    """``(list of Camera, (H, W))``; ``ValueError`` (prefixed ``what``) for no cameras, a non-Camera,
+    or cameras of different image sizes."""
     cameras = list(cameras)
     if not cameras:
-        raise ValueError("render: no cameras")
+        raise ValueError(f"{what}: no cameras")
     for c in cameras:
         if not isinstance(c, Camera):
-            raise ValueError(f"render: cameras must be tracker.camera.Camera, got {type(c).__name__}")
+            raise ValueError(f"{what}: cameras must be tracker.camera.Camera, got {type(c).__name__}")
     sizes = {(c.height, c.width) for c in cameras}
     if len(sizes) != 1:
-        raise ValueError(f"render: all cameras must share one image size, got "
+        raise ValueError(f"{what}: all cameras must share one image size, got "
                          + ", ".join(f"{c.name} {c.width}x{c.height}" for c in cameras))
-    return x, cameras, sizes.pop()
+    return cameras, sizes.pop()
 
 
 def _align(u: np.ndarray, d: np.ndarray) -> np.ndarray:
@@ -305,17 +312,8 @@ def check_surface_inputs(surface: Surface, vertices, cameras: Sequence[Camera]) 
     if v.ndim != 2 or v.shape[1] != 3 or v.shape[0] < surface.n_vertices_needed or not np.all(np.isfinite(v)):
         raise ValueError(f"render_surface: vertices must be finite, of shape (V >= {surface.n_vertices_needed}, 3), "
                          f"got shape {v.shape}")
-    cameras = list(cameras)
-    if not cameras:
-        raise ValueError("render_surface: no cameras")
-    for c in cameras:
-        if not isinstance(c, Camera):
-            raise ValueError(f"render_surface: cameras must be tracker.camera.Camera, got {type(c).__name__}")
-    sizes = {(c.height, c.width) for c in cameras}
-    if len(sizes) != 1:
-        raise ValueError("render_surface: all cameras must share one image size, got "
-                         + ", ".join(f"{c.name} {c.width}x{c.height}" for c in cameras))
-    return v, cameras, sizes.pop()
+    cameras, size = _check_cameras(cameras, "render_surface")
+    return v, cameras, size
 
 
 def vertex_normals(vertices: np.ndarray, faces: np.ndarray) -> np.ndarray:
