@@ -21,7 +21,6 @@ from __future__ import annotations
 import argparse
 import importlib
 import json
-import math
 import os
 import sys
 from pathlib import Path
@@ -116,15 +115,9 @@ def check_output(output, inputs=(), force: bool = False, what: str = "output") -
 
 def print_json(obj) -> None:
     """Print ``obj`` as one line of JSON, non-finite floats as null (JSON has no NaN)."""
-    def clean(v):
-        if isinstance(v, float):
-            return v if math.isfinite(v) else None
-        if isinstance(v, dict):
-            return {k: clean(x) for k, x in v.items()}
-        if isinstance(v, (list, tuple)):
-            return [clean(x) for x in v]
-        return v
-    print(json.dumps(clean(obj), allow_nan=False))
+    from bpfsim.fileio import json_safe
+
+    print(json.dumps(json_safe(obj), allow_nan=False))
 
 
 def build_parser() -> argparse.ArgumentParser:

@@ -130,7 +130,7 @@ from pathlib import Path
 
 import numpy as np
 
-from bpfsim.fileio import write_text_atomic
+from bpfsim.fileio import json_safe, write_text_atomic
 from tracker.dynamics import NOISE_COVS
 from tracker.weighting import DEFAULT_TERMS, TERMS, check_terms
 
@@ -759,19 +759,6 @@ def results_markdown(exp: Experiment, rows: list[dict], summaries: dict, floor: 
                          f"| {s['max_mm']:.1f} | {s['lost_frames']} | {'–' if acc is None else f'{100 * acc:.1f}'} "
                          f"| {s['fps']:.1f} | {'yes' if s['complete'] else 'NO'} |")
     return "\n".join(lines) + "\n"
-
-
-def json_safe(v):
-    """``v`` with NaN/inf floats as None and paths as strings (strict JSON)."""
-    if isinstance(v, float) and not math.isfinite(v):
-        return None
-    if isinstance(v, dict):
-        return {str(k): json_safe(x) for k, x in v.items()}
-    if isinstance(v, (list, tuple)):
-        return [json_safe(x) for x in v]
-    if isinstance(v, Path):
-        return str(v)
-    return v
 
 
 # ------------------------------------------------------------------- driver

@@ -8,6 +8,7 @@ the temporary file is removed and the destination is left as it was.
 
 from __future__ import annotations
 
+import math
 import os
 import tempfile
 from contextlib import contextmanager
@@ -53,3 +54,16 @@ def write_bytes_atomic(path, data: bytes) -> Path:
     with atomic_open(path, "wb") as f:
         f.write(data)
     return Path(path)
+
+
+def json_safe(v):
+    """``v`` with NaN/inf floats as None and paths as strings: strict JSON (which has no NaN)."""
+    if isinstance(v, float) and not math.isfinite(v):
+        return None
+    if isinstance(v, dict):
+        return {str(k): json_safe(x) for k, x in v.items()}
+    if isinstance(v, (list, tuple)):
+        return [json_safe(x) for x in v]
+    if isinstance(v, Path):
+        return str(v)
+    return v

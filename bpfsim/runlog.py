@@ -69,6 +69,7 @@ import numpy as np
 
 from bpfsim import __version__
 from bpfsim.errors import InputError, wrap
+from bpfsim.fileio import json_safe
 from bpfsim.mcapio import McapOut, read_mcap
 from tracker import body as B
 
@@ -303,7 +304,7 @@ class RunWriter:
         """Write ``run_end`` (the summary and the frame count), finish the file and give it its name."""
         import os
 
-        self.out.metadata("run_end", {"summary": _finite(summary), "complete": True, "frames": self.n_frames})
+        self.out.metadata("run_end", {"summary": json_safe(summary), "complete": True, "frames": self.n_frames})
         self.out.close()
         os.replace(self.partial, self.path)
 
@@ -329,17 +330,6 @@ def partial_path(path) -> Path:
     """Where a run file is streamed until it is complete: ``NAME.partial`` beside ``NAME``."""
     path = Path(path)
     return path.with_name(path.name + ".partial")
-
-
-def _finite(obj):
-    """``obj`` with every non-finite float replaced by None (JSON has no NaN)."""
-    if isinstance(obj, float):
-        return obj if np.isfinite(obj) else None
-    if isinstance(obj, dict):
-        return {k: _finite(v) for k, v in obj.items()}
-    if isinstance(obj, (list, tuple)):
-        return [_finite(v) for v in obj]
-    return obj
 
 
 @dataclass
@@ -499,7 +489,7 @@ def summarise(log: RunLog) -> dict:
     out["complete"] = log.complete
     if log.damage:
         out["damage"] = log.damage
-    return _finite(out)
+    return json_safe(out)
 
 
 def same_run(a: RunLog, b: RunLog, ignore=TIMING_FIELDS) -> list[str]:
