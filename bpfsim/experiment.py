@@ -117,6 +117,8 @@ Figures (first seed; the runs of ``figures.runs``, default every run): ``figures
 from __future__ import annotations
 
 import csv
+import dataclasses
+import hashlib
 import io
 import json
 import math
@@ -137,7 +139,9 @@ from tracker.weighting import DEFAULT_TERMS, TERMS, check_terms
 __all__ = ["RunSpec", "ModelsSpec", "FiguresSpec", "Experiment", "ExperimentResult", "load_experiment",
            "parse_experiment", "run_experiment", "ensure_sequence", "ensure_models", "pca_floor",
            "results_rows", "results_markdown", "results_csv", "write_text_atomic", "run_file", "json_safe",
-           "write_figures"]
+           "write_figures", "budget_rows", "budget_markdown", "SequenceRef", "ModelsRef", "TrackJob", "RunsFailed",
+           "track_jobs", "track_job", "finished_run", "run_key", "key_file", "sequence_step", "models_step",
+           "floor_step", "finish_experiment", "describe_error", "file_sha256", "dir_sha256"]
 
 _NAME_RE = re.compile(r"^[A-Za-z0-9_.\-]+$")
 METHODS = ("apf", "hmm", "hybrid")
@@ -159,6 +163,7 @@ class RunSpec:
     subject_mean: str = "auto"
     init: str = "gt"
     recover: bool = False
+    budget_of: str | None = None       # [budget]: the [[run]] label this run was expanded from
 
 
 @dataclass(frozen=True)
@@ -215,6 +220,7 @@ class Experiment:
     sweep: "object | None" = None      # bpfsim.sweep.SweepSpec: leave-one-subject-out over subjects
     scene_text: str | None = None      # a generated scene (a sweep's), parsed as if it were ``scene``
     hold_out: tuple | None = None      # subjects kept out of training (None: the scene's subjects)
+    budget: tuple | None = None        # [budget] particle counts, every [[run]] crossed with them
 
     @property
     def needs_models(self) -> bool:
@@ -315,7 +321,7 @@ def parse_experiment(text: str, path, output: Path | None = None) -> Experiment:
         raise ValueError(f"{path}: not valid TOML: {exc}") from None
     top = _Table(path, "", raw)
     top.check_keys({"name", "scene", "sequence", "output", "seeds", "frames", "pca_floor", "models",
-                    "subject_clips", "sweep",
+                    "subject_clips", "sweep", "budget",
                     "figures", "run"})
     name = top.name("name")
     if ("scene" in raw) == ("sequence" in raw):
@@ -399,6 +405,17 @@ def parse_experiment(text: str, path, output: Path | None = None) -> Experiment:
                               overlay_every=t.integer("overlay_every", 200, lo=1), cameras=tuple(cams),
                               runs=None if shown is None else tuple(shown))
 
+    budget = None
+    if "budget" in raw:
+        t = _Table(path, "budget", raw["budget"])
+        t.check_keys({"particles"})
+        counts = t.get("particles", (list,), required=True)
+        if not counts or not all(isinstance(c, int) and not isinstance(c, bool) and c >= 1 for c in counts):
+            raise t.error("particles", f"must be a non-empty list of particle counts (integers >= 1), got {counts!r}")
+        if len(set(counts)) != len(counts):
+            raise t.error("particles", f"must be distinct, got {counts}")
+        budget = tuple(counts)
+
     runs_raw = top.get("run", (list,), required=True)
     if not runs_raw:
         raise top.error("run", "needs at least one [[run]] table")
@@ -437,10 +454,25 @@ def parse_experiment(text: str, path, output: Path | None = None) -> Experiment:
         refine = t.integer("refine_layers", 2, lo=1)
         if method == "hybrid" and refine >= layers:
             raise t.error("refine_layers", f"must be less than layers ({layers}), got {refine}")
-        runs.append(RunSpec(label=label, method=method, particles=t.integer("particles", 40, lo=1),
-                            layers=layers, survival=t.number("survival", 0.5, lo=0.0, hi=1.0),
-                            terms=terms, noise_cov=noise_cov, refine_layers=refine,
-                            subject_mean=_subject_mean(t), init=init, recover=recover))
+        if budget is not None and "particles" in t.data:
+            raise t.error("particles", "cannot be combined with [budget] (budget.particles sets it; "
+                                       "the run is tracked with each of those counts)")
+        spec = RunSpec(label=label, method=method, particles=t.integer("particles", 40, lo=1),
+                       layers=layers, survival=t.number("survival", 0.5, lo=0.0, hi=1.0),
+                       terms=terms, noise_cov=noise_cov, refine_layers=refine,
+                       subject_mean=_subject_mean(t), init=init, recover=recover)
+        if budget is None:
+            runs.append(spec)
+            continue
+        for n in budget:
+            runs.append(dataclasses.replace(spec, label=f"{label}-p{n}", particles=n, budget_of=label))
+    if budget is not None:
+        clash = sorted({r.label for r in runs if r.label in labels}
+                       | {r.label for k, r in enumerate(runs) if any(q.label == r.label for q in runs[:k])})
+        if clash:
+            raise ValueError(f"{path}: budget: the expanded label {clash[0]!r} is also a [[run]] label "
+                             "or expanded twice; rename the run")
+        labels = {r.label for r in runs}
     unknown = sorted(set(figures.runs or ()) - labels)
     if unknown:
         raise ValueError(f"{path}: figures.runs: no [[run]] is labelled {unknown[0]!r} "
@@ -468,7 +500,7 @@ def parse_experiment(text: str, path, output: Path | None = None) -> Experiment:
                              "trained without it)")
         sweep = parse_sweep(_Table(path, "sweep", raw["sweep"]), scene)
     return Experiment(path=path, name=name, output=out_dir, seeds=tuple(seeds), runs=tuple(runs), scene=scene,
-                      subject_clips=tuple(subject_clips), sweep=sweep,
+                      subject_clips=tuple(subject_clips), sweep=sweep, budget=budget,
                       sequence=sequence, models=models, pca_floor=floor, frames=frames, figures=figures)
 
 
@@ -698,6 +730,44 @@ def results_rows(exp: Experiment, summaries: dict) -> list[dict]:
     return rows
 
 
+def budget_rows(exp: Experiment, summaries: dict) -> list[dict]:
+    """``[budget]``: one row per (run, particle count): ``run`` (the ``[[run]]`` label),
+    ``method``, ``noise_cov``, ``particles``, ``layers``, ``n_seeds``, ``mean_mm`` and
+    ``mean_mm_std`` over the seeds, ``lost_frames``, and ``per_seed_mean_mm`` (seed order)."""
+    rows = []
+    for r in exp.runs:
+        if r.budget_of is None:
+            continue
+        per = summaries.get(r.label, {})
+        m, sd = _mean_std([s.get("mean_mm") for s in per.values()])
+        lost, _ = _mean_std([s.get("lost_frames") for s in per.values()])
+        rows.append({"run": r.budget_of, "label": r.label, "method": r.method, "noise_cov": r.noise_cov,
+                     "particles": r.particles, "layers": r.layers, "n_seeds": len(per), "mean_mm": m,
+                     "mean_mm_std": sd, "lost_frames": lost,
+                     "per_seed_mean_mm": [per[s].get("mean_mm") for s in per]})
+    return rows
+
+
+def budget_markdown(exp: Experiment, summaries: dict) -> str:
+    """The error-against-particles table of a ``[budget]`` experiment: one row per particle
+    count, one column per ``[[run]]``; mean error (mm) ± s.d. over seeds (lost frames)."""
+    rows = budget_rows(exp, summaries)
+    runs = list(dict.fromkeys(b["run"] for b in rows))
+    layers = "/".join(str(v) for v in sorted({b["layers"] for b in rows}))
+    cell = {(b["run"], b["particles"]): b for b in rows}
+    lines = ["## Error against particles", "",
+             f"Mean error (mm) ± s.d. over {len(exp.seeds)} seed(s), {layers} layers; lost frames in brackets.", "",
+             "| particles | " + " | ".join(runs) + " |", "|---|" + "---|" * len(runs)]
+    for n in exp.budget:
+        cells = []
+        for run in runs:
+            b = cell.get((run, n))
+            cells.append("–" if b is None else
+                         f"{_pm(b['mean_mm'], b['mean_mm_std'], '.1f')} ({_pm(b['lost_frames'], float('nan'), '.1f')})")
+        lines.append(f"| {n} | " + " | ".join(cells) + " |")
+    return "\n".join(lines) + "\n"
+
+
 def _csv_value(v):
     if isinstance(v, float):
         return "" if not math.isfinite(v) else repr(v)
@@ -748,6 +818,8 @@ def results_markdown(exp: Experiment, rows: list[dict], summaries: dict, floor: 
                      f"| {_pm(r['fps'], r['fps_std'], '.1f')} |")
     if floor is not None:
         lines += ["", f"PCA floor of the sequence (ground truth through the activity space): {floor:.1f} mm."]
+    if exp.budget:
+        lines += ["", budget_markdown(exp, summaries).rstrip()]
     lines += ["", "## Per seed", "",
               "| run | seed | frames | mean (mm) | median (mm) | max (mm) | lost | activity accuracy (%) "
               "| frames/s | complete |",
@@ -796,6 +868,8 @@ class ExperimentResult:
 
 
 def _reusable(path: Path, config: dict, seq_path: Path, n_frames: int, newer_than: list[Path]) -> bool:
+    """The rule for run files written before run keys: complete, the same configuration,
+    sequence path and frame count, and newer than the sequence and the models."""
     from bpfsim.runlog import read_run
 
     if not path.is_file():
@@ -812,8 +886,215 @@ def _reusable(path: Path, config: dict, seq_path: Path, n_frames: int, newer_tha
             and len(log.frames) == n_frames)
 
 
+# ------------------------------------------------------------------- tasks
+# An experiment is a small graph of tasks: the sequence and the models (each
+# done once; they do not depend on each other), the PCA floor (needs both),
+# then one task per (run, seed) (needs both).  run_experiment below runs them
+# in order in this process; bpfsim.distributed runs the same functions as
+# dask.distributed tasks.  Tasks pass small references (paths and digests),
+# never loaded data: a worker reads what it needs from the files.
+
+@dataclass(frozen=True)
+class SequenceRef:
+    """The sequence an experiment tracks: its path (as the run files record it), the SHA-256 of
+    its bytes, and the number of frames tracked (the experiment's ``frames`` applied)."""
+
+    path: Path
+    sha256: str
+    n_frames: int
+
+
+@dataclass(frozen=True)
+class ModelsRef:
+    """Activity models: their directory and a SHA-256 over its files (names and bytes)."""
+
+    dir: Path
+    sha256: str
+
+
+@dataclass(frozen=True)
+class TrackJob:
+    """One (run, seed) of an experiment: everything a task needs to track it (nothing loaded)."""
+
+    experiment: str
+    run: RunSpec
+    seed: int
+    output: Path
+    subject_clips: tuple = ()
+
+    @property
+    def name(self) -> str:
+        """How messages name the run: ``<experiment>: <label> seed <seed>``."""
+        return f"{self.experiment}: {self.run.label} seed {self.seed}"
+
+    def config(self, models: ModelsRef | None):
+        """The :class:`bpfsim.tracking.RunConfig` of this run with these models."""
+        from bpfsim.tracking import RunConfig
+
+        r = self.run
+        return RunConfig(method=r.method, particles=r.particles, layers=r.layers, survival=r.survival,
+                         seed=self.seed, models=str(models.dir) if models else None, terms=r.terms,
+                         noise_cov=r.noise_cov, refine_layers=r.refine_layers, subject_mean=r.subject_mean,
+                         subject_clips=self.subject_clips, init=r.init, recover=r.recover)
+
+
+class RunsFailed(RuntimeError):
+    """Some tasks failed; raised once every other task has finished.
+
+    ``failures`` lists ``(task name, error)``; ``total`` is the number of tasks.
+    The runs that finished are kept (and their run keys written), so running
+    the experiment again does only the failed runs and what depends on them.
+    """
+
+    def __init__(self, failures, total: int):
+        self.failures, self.total = list(failures), total
+        super().__init__(f"{len(self.failures)} of {total} task(s) failed: "
+                         + "; ".join(f"{n}: {e}" for n, e in self.failures))
+
+
+def describe_error(exc: BaseException) -> str:
+    """``Type: message`` of an exception, one line (for failure reports)."""
+    text = str(exc).strip().replace("\n", " ")
+    return f"{type(exc).__name__}: {text}" if text else type(exc).__name__
+
+
+def file_sha256(path) -> str:
+    """SHA-256 (hex) of a file's bytes (about 0.1 s for a 25 MB sequence)."""
+    h = hashlib.sha256()
+    with open(path, "rb") as f:
+        for block in iter(lambda: f.read(1 << 20), b""):
+            h.update(block)
+    return h.hexdigest()
+
+
+def dir_sha256(d) -> str:
+    """SHA-256 (hex) over the files of a folder, recursively: each relative name and its bytes,
+    in name order; hidden files (``.name``) are left out."""
+    d = Path(d)
+    h = hashlib.sha256()
+    for p in sorted(q for q in d.rglob("*") if q.is_file() and not q.name.startswith(".")):
+        h.update(p.relative_to(d).as_posix().encode() + b"\0" + file_sha256(p).encode())
+    return h.hexdigest()
+
+
+def sequence_step(exp: Experiment, fresh: bool = False, progress: bool = True):
+    """Task *sequence*: :func:`ensure_sequence`, and its reference; returns ``(SequenceRef, Sequence)``."""
+    path, seq = ensure_sequence(exp, fresh, progress)
+    n = seq.n_frames if exp.frames is None else min(exp.frames, seq.n_frames)
+    return SequenceRef(path=path, sha256=file_sha256(path), n_frames=n), seq
+
+
+def models_step(exp: Experiment, fresh: bool = False, progress: bool = True) -> ModelsRef | None:
+    """Task *models*: :func:`ensure_models`, and its reference (None when no models are needed)."""
+    d = ensure_models(exp, fresh, progress)
+    return None if d is None else ModelsRef(dir=d, sha256=dir_sha256(d))
+
+
+def floor_step(exp: Experiment, seq: SequenceRef, models: ModelsRef | None, sequence=None,
+               progress: bool = False) -> float | None:
+    """Task *floor*: the PCA floor (:func:`pca_floor`, mm) when the experiment asks for it, else None."""
+    if not exp.pca_floor:
+        return None
+    if sequence is None:
+        from bpfsim.seqio import read_sequence
+
+        sequence = read_sequence(seq.path)
+    floor = pca_floor(sequence, models.dir, frames=seq.n_frames, subject_clips=exp.subject_clips)
+    _say(progress, f"[floor] PCA floor of {seq.path.name}: {floor:.1f} mm")
+    return floor
+
+
+def track_jobs(exp: Experiment) -> list[TrackJob]:
+    """Every (run, seed) of the experiment, runs in file order, seeds in file order within a run."""
+    return [TrackJob(experiment=exp.name, run=r, seed=s, output=run_file(exp, r, s),
+                     subject_clips=exp.subject_clips) for r in exp.runs for s in exp.seeds]
+
+
+def run_key(config, seq: SequenceRef, models: ModelsRef | None) -> tuple[str, dict]:
+    """A run's key: the SHA-256 of its inputs and settings; returns ``(key, inputs)``.
+
+    ``inputs`` holds the :class:`bpfsim.tracking.RunConfig` (seed and models
+    path included), the sequence path and the SHA-256 of its bytes, the
+    models' SHA-256 (:func:`dir_sha256`) and the number of frames tracked.
+    The software version is not part of it: a run is not redone because the
+    code changed (``--fresh`` does that).
+    """
+    inputs = {"config": json.loads(json.dumps(asdict(config))), "sequence": str(seq.path),
+              "sequence_sha256": seq.sha256, "models_sha256": models.sha256 if models else None,
+              "frames": seq.n_frames}
+    return hashlib.sha256(json.dumps(inputs, sort_keys=True).encode()).hexdigest(), inputs
+
+
+def key_file(run_path) -> Path:
+    """Where a run file's key is kept: ``runs/<label>-seed<seed>.key.json`` beside ``.mcap``."""
+    run_path = Path(run_path)
+    return run_path.with_name(run_path.stem + ".key.json")
+
+
+def _write_key(run_path: Path, key: str, inputs: dict) -> None:
+    st = run_path.stat()
+    write_text_atomic(key_file(run_path), json.dumps({"key": key, "run_file": run_path.name, "size": st.st_size,
+                                                      "mtime_ns": st.st_mtime_ns, "inputs": inputs}, indent=1) + "\n")
+
+
+def finished_run(job: TrackJob, seq: SequenceRef, models: ModelsRef | None) -> str | None:
+    """Whether ``job`` is done: ``"key"`` (its key file matches the run's key and the run file it
+    was written for), ``"adopted"`` (no key file, but the run file passes the rule that came
+    before keys, :func:`_reusable`; its key is written now), or None (track it)."""
+    config = job.config(models)
+    key, inputs = run_key(config, seq, models)
+    out = job.output
+    if not out.is_file():
+        return None
+    kf = key_file(out)
+    if kf.is_file():
+        try:
+            rec = json.loads(kf.read_text())
+        except (OSError, ValueError):
+            return None
+        st = out.stat()
+        ok = isinstance(rec, dict) and rec.get("key") == key and rec.get("size") == st.st_size \
+            and rec.get("mtime_ns") == st.st_mtime_ns
+        return "key" if ok else None
+    newer = [seq.path] + ([models.dir / "manifest.json"] if models is not None else [])
+    if _reusable(out, asdict(config), seq.path, seq.n_frames, newer):
+        _write_key(out, key, inputs)
+        return "adopted"
+    return None
+
+
+def track_job(job: TrackJob, seq: SequenceRef, models: ModelsRef | None, fresh: bool = False,
+              progress: bool = False, sequence=None, head: str = "") -> dict:
+    """Task *track*: one (run, seed), unless it is done already (:func:`finished_run`).
+
+    Writes the run file (:func:`bpfsim.commands.track.run_tracking`), then its
+    key file.  A run killed part-way leaves only ``NAME.mcap.partial`` (and no
+    key), so it is tracked again.  ``sequence``: the loaded sequence, to save
+    reading it again.  Returns ``{"name", "output", "status": "reused" or
+    "tracked", "seconds"}`` (wall time of this task).
+    """
+    import time
+
+    from bpfsim.commands.track import run_tracking
+
+    t0 = time.perf_counter()
+    head = head or f"[track] {job.name}"
+    if not fresh and finished_run(job, seq, models):
+        _say(progress, f"{head}: reusing {job.output}")
+        return {"name": job.name, "output": str(job.output), "status": "reused",
+                "seconds": time.perf_counter() - t0}
+    _say(progress, f"{head} -> {job.output}")
+    config = job.config(models)
+    key, inputs = run_key(config, seq, models)
+    key_file(job.output).unlink(missing_ok=True)
+    run_tracking(seq.path, job.output, models=models.dir if models else None, frames=seq.n_frames,
+                 quiet=not progress, sequence=sequence, config=config)
+    _write_key(job.output, key, inputs)
+    return {"name": job.name, "output": str(job.output), "status": "tracked", "seconds": time.perf_counter() - t0}
+
+
 def run_experiment(exp: Experiment, fresh: bool = False, progress: bool = True,
-                   figures: bool = True) -> ExperimentResult:
+                   figures: bool = True, workers: int | None = 1, scheduler: str | None = None) -> ExperimentResult:
     """Run every step of an experiment (see the module docs) and write its results.
 
     Parameters
@@ -825,47 +1106,61 @@ def run_experiment(exp: Experiment, fresh: bool = False, progress: bool = True,
         Step headers and progress (bars on a terminal, plain lines in a log) on stderr.
     figures : bool
         Write the figures.
-    """
-    from bpfsim.commands.track import run_tracking
-    from bpfsim.runlog import read_run, summarise
-    from bpfsim.tracking import RunConfig
+    workers : int or None
+        1 (default): every task in this process, one after another.  More (or
+        None: one per core): the tasks on a local dask.distributed cluster of
+        that many single-threaded worker processes (:mod:`bpfsim.distributed`).
+    scheduler : str, optional
+        Address of a running dask.distributed scheduler (``tcp://host:8786``)
+        whose workers do the tasks; ``workers`` is then ignored.
 
+    Raises
+    ------
+    RunsFailed
+        After every other task finished, when some failed (no results are written then).
+    """
+    if scheduler is not None or workers is None or workers != 1:
+        from bpfsim.distributed import run_distributed
+
+        return run_distributed(exp, workers=workers, scheduler=scheduler, fresh=fresh, progress=progress,
+                               figures=figures)
     if exp.sweep is not None:
         from bpfsim.sweep import run_sweep
 
         return run_sweep(exp, fresh=fresh, progress=progress, figures=figures)
     exp.output.mkdir(parents=True, exist_ok=True)
     _step(progress, "sequence", "the frames to track")
-    seq_path, seq = ensure_sequence(exp, fresh, progress)
+    seq_ref, seq = sequence_step(exp, fresh, progress)
     _step(progress, "models", "activity models" if exp.needs_models else "none needed (apf only)")
-    models_dir = ensure_models(exp, fresh, progress)
-    n = seq.n_frames if exp.frames is None else min(exp.frames, seq.n_frames)
-
-    floor = None
+    models = models_step(exp, fresh, progress)
     _step(progress, "floor", "PCA floor of the ground truth" if exp.pca_floor else "not asked for")
-    if exp.pca_floor:
-        floor = pca_floor(seq, models_dir, frames=n, subject_clips=exp.subject_clips)
-        _say(progress, f"[floor] PCA floor of {seq_path.name}: {floor:.1f} mm")
+    floor = floor_step(exp, seq_ref, models, seq, progress)
+
+    jobs = track_jobs(exp)
+    _step(progress, "track", f"{len(exp.runs)} run(s) x {len(exp.seeds)} seed(s), {seq_ref.n_frames} frames each")
+    failures = []
+    for k, job in enumerate(jobs, 1):
+        r = job.run
+        head = f"[track {k}/{len(jobs)}] {r.label} ({r.method} {r.particles}x{r.layers}) seed {job.seed}"
+        try:
+            track_job(job, seq_ref, models, fresh=fresh, progress=progress, sequence=seq, head=head)
+        except Exception as exc:              # reported; the other runs go on (KeyboardInterrupt stops all)
+            failures.append((job.name, describe_error(exc)))
+            _say(progress, f"{head}: FAILED: {describe_error(exc)}")
+    if failures:
+        raise RunsFailed(failures, len(jobs))
+    return finish_experiment(exp, seq_ref, models, floor, progress=progress, figures=figures, sequence=seq)
+
+
+def finish_experiment(exp: Experiment, seq: SequenceRef, models: ModelsRef | None, floor: float | None,
+                      progress: bool = True, figures: bool = True, sequence=None) -> ExperimentResult:
+    """Step *results*: tables and figures from the run files, exactly as ``bpfsim inspect`` reads them."""
+    from bpfsim.runlog import read_run, summarise
 
     run_files: dict = {}
-    jobs = [(r, s) for r in exp.runs for s in exp.seeds]
-    _step(progress, "track", f"{len(exp.runs)} run(s) x {len(exp.seeds)} seed(s), {n} frames each")
-    newer = [seq_path] + ([models_dir / "manifest.json"] if models_dir is not None else [])
-    for k, (r, seed) in enumerate(jobs, 1):
-        out = run_file(exp, r, seed)
-        run_files.setdefault(r.label, {})[seed] = out
-        config = RunConfig(method=r.method, particles=r.particles, layers=r.layers, survival=r.survival,
-                           seed=seed, models=str(models_dir) if models_dir else None, terms=r.terms,
-                           noise_cov=r.noise_cov, refine_layers=r.refine_layers, subject_mean=r.subject_mean,
-                           subject_clips=exp.subject_clips, init=r.init, recover=r.recover)
-        head = f"[track {k}/{len(jobs)}] {r.label} ({r.method} {r.particles}x{r.layers}) seed {seed}"
-        if not fresh and _reusable(out, asdict(config), seq_path, n, newer):
-            _say(progress, f"{head}: reusing {out}")
-            continue
-        _say(progress, f"{head} -> {out}")
-        run_tracking(seq_path, out, models=models_dir, frames=n, quiet=not progress, sequence=seq, config=config)
-
-    # results: recomputed from the files, exactly as 'bpfsim inspect' does
+    for job in track_jobs(exp):
+        run_files.setdefault(job.run.label, {})[job.seed] = job.output
+    seq_path, models_dir, n = seq.path, (models.dir if models else None), seq.n_frames
     _step(progress, "results", f"tables and figures in {exp.output}")
     logs = {lab: {s: read_run(p) for s, p in per.items()} for lab, per in run_files.items()}
     summaries = {lab: {s: summarise(log) for s, log in per.items()} for lab, per in logs.items()}
@@ -878,22 +1173,29 @@ def run_experiment(exp: Experiment, fresh: bool = False, progress: bool = True,
             "name": exp.name, "experiment": str(exp.path), "sequence": str(seq_path),
             "models": str(models_dir) if models_dir else None, "seeds": list(exp.seeds),
             "frames": n, "pca_floor_mm": floor, "rows": rows,
+            **({"budget": budget_rows(exp, summaries)} if exp.budget else {}),
             "runs": {lab: {str(s): {"file": str(run_files[lab][s]), "summary": summ} for s, summ in per.items()}
                      for lab, per in summaries.items()},
         }), indent=1) + "\n"),
     }
     figs = []
     if figures:
+        if sequence is None:
+            from bpfsim.seqio import read_sequence
+
+            sequence = read_sequence(seq_path)
         _say(progress, f"[figures] {exp.output / 'figures'}")
-        figs = write_figures(exp, logs, seq, floor)
+        figs = write_figures(exp, logs, sequence, floor, summaries)
     _say(progress, f"[results] {files['results_md']}, {files['results_csv']}")
     return ExperimentResult(experiment=exp, sequence_path=seq_path, models_dir=models_dir, run_files=run_files,
                             summaries=summaries, rows=rows, floor=floor, files=files, figures=figs)
 
 
-def write_figures(exp: Experiment, logs: dict, sequence, floor: float | None = None) -> list[Path]:
-    """The experiment's figures for its first seed: error, share (hmm runs), overlay."""
-    from bpfsim.figures import error_figure, overlay_figure, share_figure
+def write_figures(exp: Experiment, logs: dict, sequence, floor: float | None = None,
+                  summaries: dict | None = None) -> list[Path]:
+    """The experiment's figures for its first seed: error, share (hmm runs), overlay; with
+    ``[budget]`` also ``budget.png`` over every seed (``summaries``, else from ``logs``)."""
+    from bpfsim.figures import budget_figure, error_figure, overlay_figure, share_figure
 
     seed = exp.seeds[0]
     shown = exp.figures.runs
@@ -907,4 +1209,18 @@ def write_figures(exp: Experiment, logs: dict, sequence, floor: float | None = N
                                      title=f"{exp.name}: particles per activity model, {r.label} (seed {seed})"))
     figs.append(overlay_figure(sequence, first, d / "overlay.png", cameras=exp.figures.cameras,
                                every=exp.figures.overlay_every))
+    if exp.budget:
+        from bpfsim.runlog import summarise
+
+        if summaries is None:
+            summaries = {lab: {s: summarise(log) for s, log in per.items()} for lab, per in logs.items()}
+        curves = {}
+        for b in budget_rows(exp, summaries):
+            c = curves.setdefault(b["run"], {"method": b["method"], "particles": [], "per_seed": []})
+            c["particles"].append(b["particles"])
+            c["per_seed"].append(b["per_seed_mean_mm"])
+        layers = sorted({r.layers for r in exp.runs})
+        figs.append(budget_figure(curves, d / "budget.png",
+                                  title=f"{exp.name}: error against particles "
+                                        f"({'/'.join(map(str, layers))} layers, {len(exp.seeds)} seeds)"))
     return figs

@@ -20,6 +20,9 @@ reads anything but the files it is given.
                        per-frame errors (box plot)
 :func:`run_figures`    the error and share figures of one run, and its
                        overlay when the run's sequence file can be found
+:func:`budget_figure`  mean error against particles per layer, one line and
+                       band (± s.d. over seeds) per method -- a ``[budget]``
+                       experiment's ``budget.png``
 =====================  =====================================================
 
 Conventions
@@ -46,7 +49,7 @@ import numpy as np
 from bpfsim.fileio import atomic_open
 from bpfsim.seqio import label_spans
 
-__all__ = ["error_figure", "share_figure", "overlay_figure", "compare_figure", "run_figures",
+__all__ = ["error_figure", "share_figure", "overlay_figure", "compare_figure", "run_figures", "budget_figure",
            "run_label", "label_spans", "find_sequence", "save_figure"]
 
 #: line colour per method (others take the colour cycle)
@@ -473,6 +476,73 @@ def compare_figure(logs, path, every: int = 1, pca_floor: float | None = None, t
     box.set_title("per-frame error")
     box.grid(True, axis="y", alpha=0.3)
     box.tick_params(labelleft=False)
+    return save_figure(fig, path)
+
+
+def budget_figure(curves: dict, path, title: str | None = None, lost_mm: float | None = 150.0) -> Path:
+    """Error against particle count, one line and band per method (a ``[budget]`` experiment).
+
+    Each curve is the mean over seeds of every seed's mean error (mm, frames
+    1..) at each particle count, its band mean ± one sample standard deviation
+    over the seeds; the seeds' own values are dots.  The x axis is logarithmic
+    (budgets usually double), ticks at the counts used.
+
+    Parameters
+    ----------
+    curves : dict of str -> dict
+        Legend label -> ``{"method": str, "particles": [int, ...], "per_seed": [[mm, ...], ...]}``
+        (one list of per-seed mean errors per particle count; None entries are skipped).
+    path : path-like
+        PNG to write.
+    title : str, optional
+    lost_mm : float, optional
+        Draw the "lost" threshold (mm) as a dashed line, if within the plotted range.
+
+    Returns
+    -------
+    Path
+    """
+    if not curves:
+        raise ValueError("budget_figure: no curves to plot")
+    fig = _new_figure(7.0, 4.5)
+    ax = fig.add_subplot()
+    taken, k, ticks, top = set(), 0, set(), 0.0
+    for lab, c in curves.items():
+        colour = METHOD_COLOURS.get(c.get("method"))
+        if colour is None or colour in taken:
+            while _CYCLE[k % len(_CYCLE)] in taken:
+                k += 1
+            colour = _CYCLE[k % len(_CYCLE)]
+        taken.add(colour)
+        xs, means, lo, hi = [], [], [], []
+        for n, vals in sorted(zip(c["particles"], c["per_seed"])):
+            v = np.array([np.nan if x is None else x for x in vals], float)
+            v = v[np.isfinite(v)]
+            if not v.size:
+                continue
+            sd = float(v.std(ddof=1)) if v.size > 1 else 0.0
+            xs.append(n)
+            means.append(float(v.mean()))
+            lo.append(means[-1] - sd)
+            hi.append(means[-1] + sd)
+            ax.scatter(np.full(v.size, n), v, s=9, color=colour, alpha=0.45, linewidths=0)
+            ticks.add(n)
+            top = max(top, float(v.max()), hi[-1])
+        if not xs:
+            continue
+        ax.fill_between(xs, lo, hi, color=colour, alpha=0.2, linewidth=0)
+        ax.plot(xs, means, "-o", color=colour, lw=1.8, ms=4, label=lab)
+    ax.set_xscale("log")
+    ax.set_xticks(sorted(ticks), [str(t) for t in sorted(ticks)])
+    ax.minorticks_off()
+    if lost_mm is not None and top >= lost_mm:
+        ax.axhline(lost_mm, color="0.4", ls="--", lw=0.8, label=f"lost ({lost_mm:.0f} mm)")
+    ax.set_ylim(bottom=0)
+    ax.set_xlabel("particles per layer")
+    ax.set_ylabel("mean error (mm)")
+    ax.grid(True, alpha=0.3)
+    ax.legend(loc="upper right", fontsize=8)
+    ax.set_title(title or "error against particles (mean ± s.d. over seeds)")
     return save_figure(fig, path)
 
 
