@@ -111,6 +111,7 @@ training takes an explicit ``random_state``.
 
 from __future__ import annotations
 
+import functools
 import json
 import math
 import re
@@ -118,9 +119,6 @@ from pathlib import Path
 from typing import Callable
 
 import numpy as np
-from hmmlearn.base import ConvergenceMonitor
-from hmmlearn.hmm import GaussianHMM
-from sklearn.decomposition import PCA
 
 from tracker.body import LIMB_INDEX, N_DOF, OMEGA_INDEX
 from tracker.dynamics import estimate_P, noise_covariance
@@ -274,6 +272,8 @@ class ActivitySpace:
         self.activity_offsets_ = {a: np.concatenate([c for c, b in zip(centred, activities) if b == a]).mean(0)
                                   for a in dict.fromkeys(activities)}
         X = np.concatenate(centred)
+        from sklearn.decomposition import PCA     # scikit-learn loads in about a second: only when fitting
+
         pca = PCA(n_components=int(eta), svd_solver="full").fit(X)
         self.mean_ = pca.mean_.copy()
         self.components_ = pca.components_.copy()
@@ -448,38 +448,61 @@ def _floor_rows(A: np.ndarray, floor: float) -> np.ndarray:
     return A / A.sum(axis=1, keepdims=True)
 
 
-class _GuardedGaussianHMM(GaussianHMM):
-    """GaussianHMM whose M-step keeps the model proper (see :class:`ActivityHMM`)."""
+@functools.cache
+def _hmm_classes():
+    """``(_GuardedGaussianHMM, _RecordingMonitor)``: hmmlearn subclasses, built on first use.
 
-    def _do_mstep(self, stats):
-        old_means = np.array(self.means_, copy=True)
-        old_covars = np.array(self.covars_, copy=True)
-        with np.errstate(divide="ignore", invalid="ignore"):
-            super()._do_mstep(stats)
-        post = np.asarray(stats["post"])
-        dead = (post < _DEAD_STATE_MASS) | ~np.all(np.isfinite(self.means_), axis=1)
-        covars = np.array(self._covars_, copy=True)
-        means = np.array(self.means_, copy=True)
-        means[dead], covars[dead] = old_means[dead], old_covars[dead]
-        bad = ~np.all(np.isfinite(covars), axis=(1, 2))
-        covars[bad] = old_covars[bad]
-        self.means_ = means
-        self._covars_ = _floor_covars(covars, self.min_covar)
-        self.transmat_ = _floor_rows(self.transmat_, _TRANSMAT_FLOOR)
-        self.last_occupancy_ = post.copy()
+    hmmlearn imports scikit-learn and most of SciPy (about a second, more on a
+    cold disk); plain APF tracking never needs them, so they load only when an
+    HMM is fitted or loaded.  The classes are also module attributes once built
+    (``tracker.activity._GuardedGaussianHMM``), so pickling finds them.
+    """
+    from hmmlearn.base import ConvergenceMonitor
+    from hmmlearn.hmm import GaussianHMM
+
+    class _GuardedGaussianHMM(GaussianHMM):
+        """GaussianHMM whose M-step keeps the model proper (see :class:`ActivityHMM`)."""
+
+        def _do_mstep(self, stats):
+            old_means = np.array(self.means_, copy=True)
+            old_covars = np.array(self.covars_, copy=True)
+            with np.errstate(divide="ignore", invalid="ignore"):
+                super()._do_mstep(stats)
+            post = np.asarray(stats["post"])
+            dead = (post < _DEAD_STATE_MASS) | ~np.all(np.isfinite(self.means_), axis=1)
+            covars = np.array(self._covars_, copy=True)
+            means = np.array(self.means_, copy=True)
+            means[dead], covars[dead] = old_means[dead], old_covars[dead]
+            bad = ~np.all(np.isfinite(covars), axis=(1, 2))
+            covars[bad] = old_covars[bad]
+            self.means_ = means
+            self._covars_ = _floor_covars(covars, self.min_covar)
+            self.transmat_ = _floor_rows(self.transmat_, _TRANSMAT_FLOOR)
+            self.last_occupancy_ = post.copy()
+
+    class _RecordingMonitor(ConvergenceMonitor):
+        """hmmlearn's monitor (full ``history``) that also calls ``callback(iteration, loglik)``."""
+
+        def __init__(self, tol, n_iter, callback=None):
+            super().__init__(tol, n_iter, verbose=False)
+            self.callback = callback
+
+        def report(self, log_prob):
+            super().report(log_prob)
+            if self.callback is not None:
+                self.callback(self.iter, float(log_prob))
+
+    for cls in (_GuardedGaussianHMM, _RecordingMonitor):
+        cls.__qualname__ = cls.__name__
+        globals()[cls.__name__] = cls
+    return _GuardedGaussianHMM, _RecordingMonitor
 
 
-class _RecordingMonitor(ConvergenceMonitor):
-    """hmmlearn's monitor (full ``history``) that also calls ``callback(iteration, loglik)``."""
-
-    def __init__(self, tol, n_iter, callback=None):
-        super().__init__(tol, n_iter, verbose=False)
-        self.callback = callback
-
-    def report(self, log_prob):
-        super().report(log_prob)
-        if self.callback is not None:
-            self.callback(self.iter, float(log_prob))
+def __getattr__(name: str):
+    """``_GuardedGaussianHMM`` and ``_RecordingMonitor`` on first access (see :func:`_hmm_classes`)."""
+    if name in ("_GuardedGaussianHMM", "_RecordingMonitor"):
+        return dict(zip(("_GuardedGaussianHMM", "_RecordingMonitor"), _hmm_classes()))[name]
+    raise AttributeError(f"module {__name__!r} has no attribute {name!r}")
 
 
 class ActivityHMM:
@@ -579,7 +602,8 @@ class ActivityHMM:
         K = int(self.n_states)
         if X.shape[0] < K:
             raise ValueError(f"need at least n_states={K} frames to fit, got {X.shape[0]}")
-        hmm = _GuardedGaussianHMM(
+        GuardedGaussianHMM, RecordingMonitor = _hmm_classes()
+        hmm = GuardedGaussianHMM(
             n_components=K, covariance_type="full", min_covar=float(self.min_covar),
             covars_prior=0.0, covars_weight=1, random_state=_seed_from(self.random_state),
             n_iter=int(self.n_iter), tol=float(self.tol), params="tmc", init_params="mc",
@@ -587,7 +611,7 @@ class ActivityHMM:
         )
         hmm.startprob_ = np.full(K, 1.0 / K)
         hmm.transmat_ = np.full((K, K), 1.0 / K)
-        hmm.monitor_ = _RecordingMonitor(float(self.tol), int(self.n_iter), callback)
+        hmm.monitor_ = RecordingMonitor(float(self.tol), int(self.n_iter), callback)
         hmm.fit(X, lengths)
         curve = np.array(hmm.monitor_.history, dtype=float)
         self._set_params(hmm.startprob_, hmm.transmat_, hmm.means_, hmm.covars_)
@@ -628,8 +652,8 @@ class ActivityHMM:
             raise ValueError(f"means must be finite and covars positive definite; smallest eigenvalue "
                              f"per state {eig.min(axis=1)}")
         self.startprob_, self.transmat_, self.means_, self.covars_ = startprob, transmat, means, covars
-        hmm = _GuardedGaussianHMM(n_components=K, covariance_type="full", min_covar=float(self.min_covar),
-                                  implementation="log", init_params="", params="")
+        hmm = _hmm_classes()[0](n_components=K, covariance_type="full", min_covar=float(self.min_covar),
+                                implementation="log", init_params="", params="")
         hmm.startprob_, hmm.transmat_, hmm.means_, hmm.covars_ = startprob, transmat, means, covars
         hmm.n_features = d
         self.hmm_ = hmm
