@@ -119,7 +119,7 @@ def connect(workers: int | None = None, scheduler: str | None = None):
     n = default_workers() if workers is None else workers
     if n < 1:
         raise ValueError(f"--workers must be >= 1, got {n}")
-    cluster = LocalCluster(n_workers=n, threads_per_worker=1, processes=True, dashboard_address=None,
+    cluster = LocalCluster(n_workers=n, threads_per_worker=1, processes=True, dashboard_address=":0",
                            silence_logs=logging.ERROR, env=dict(WORKER_ENV))
     try:
         client = Client(cluster)

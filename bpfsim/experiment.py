@@ -15,12 +15,40 @@ seeds to repeat them with.  :func:`load_experiment` parses the file into an
    (:func:`pca_floor`);
 4. **track** -- every ``[[run]]`` with every seed
    (:func:`bpfsim.commands.track.run_tracking`) into
-   ``OUTPUT/runs/<label>-seed<seed>.mcap``; a run file that is complete, has
-   the same configuration and sequence, and is newer than the sequence and the
-   models is reused;
+   ``OUTPUT/runs/<label>-seed<seed>.mcap``, with its *run key* beside it in
+   ``<label>-seed<seed>.key.json`` (below); a run whose key matches is not
+   tracked again;
 5. **results** -- ``OUTPUT/results.md``, ``results.csv`` and ``results.json``
    from :func:`bpfsim.runlog.summarise` of the run files (the numbers
    ``bpfsim inspect --json`` gives), and figures in ``OUTPUT/figures``.
+
+Tasks and workers
+-----------------
+Steps 1-4 are tasks: the sequence and the models (each done once, shared by
+every run that needs them), the floor, and one task per (run, seed)
+(:class:`TrackJob`, :func:`track_job`).  ``run_experiment(exp)`` (and
+``bpfsim experiment --workers 1``) runs them here, in order;
+``workers=N`` / ``--workers N`` runs them on a local dask.distributed
+cluster of N single-threaded processes, ``scheduler=`` / ``--scheduler
+tcp://HOST:PORT`` on a running cluster (:mod:`bpfsim.distributed`; a
+``[sweep]`` then runs all its subjects at once).  Each run's random numbers
+come from its seed alone: the run files are the same either way, bit for bit
+but for the timing fields (``bpfsim compare A B --same``).  A task that fails
+is reported with its run name and error and the others go on; then
+:class:`RunsFailed` lists the failures, and no results are written.
+
+Run keys: a run is known by :func:`run_key`, the SHA-256 of its
+:class:`bpfsim.tracking.RunConfig` (seed and models path included), the
+sequence path and the SHA-256 of the sequence file's bytes, the SHA-256 of the
+model files, and the number of frames.  The key file (written after the run
+file is complete, with the run file's size and modification time) says which
+run file it belongs to.  A run file is reused when its key file matches; a
+run killed part-way leaves only ``NAME.mcap.partial`` and no key, so an
+experiment or sweep started again after being killed tracks only what is
+missing.  A run file from before run keys (no key file) is reused under the
+earlier rule -- complete, the same configuration, sequence and frame count,
+newer than the sequence and the models -- and given its key.  ``--fresh``
+redoes everything; a change of code alone does not.
 
 File format
 -----------
@@ -59,11 +87,18 @@ File format
     index_activities = ["walk"] #   or: the default set's activities (default ["walk", "jog"])
     max_clips_per_subject = 4   #   and at most this many clips per subject and activity (index order)
 
+    [budget]                    # optional: a particle-budget sweep; every [[run]] is tracked with
+    particles = [10, 20, 40]    #   each of these particle counts and labelled "<label>-p<count>"
+                                #   (apf-p10, apf-p20, ...; the [[run]]s leave out 'particles');
+                                #   results.md gains an error-against-particles table and
+                                #   figures/budget.png draws it, one band per [[run]]
+
     [figures]                   # optional
     error_every = 1             #   plot every N-th frame's error (the paper plots every 5th)
     overlay_every = 200         #   overlay every N-th frame (the paper's Fig. 4)
     cameras = [0, 1]            #   cameras of the overlay
-    runs = ["apf", "hmm"]       #   the runs drawn (default every run; the tables always have all)
+    runs = ["apf", "hmm"]       #   the runs drawn (default every run; the tables always have all;
+                                #   with [budget], expanded labels such as "apf-p20")
 
     [[run]]                     # one or more
     label = "apf"               # required: distinct, letters/digits/._- ; names the run files
@@ -112,6 +147,10 @@ layers, survival, terms`` (joined by ``+``), ``noise_cov, seeds, n_seeds, comple
 written in full (``repr``).  ``results.json`` also holds every seed's summary.
 Figures (first seed; the runs of ``figures.runs``, default every run): ``figures/error.png``,
 ``figures/share-<label>.png`` (each hmm run), ``figures/overlay.png`` (over two cameras).
+With ``[budget]``: ``results.md`` has a table "Error against particles" (a row per particle
+count, a column per ``[[run]]``: mean error ± s.d. over seeds, lost frames), ``results.json``
+its rows under ``budget`` (:func:`budget_rows`), and ``figures/budget.png`` draws mean error
+against particles (log axis), a band of ± one s.d. over seeds and every seed's dot, per ``[[run]]``.
 """
 
 from __future__ import annotations
@@ -1222,5 +1261,5 @@ def write_figures(exp: Experiment, logs: dict, sequence, floor: float | None = N
         layers = sorted({r.layers for r in exp.runs})
         figs.append(budget_figure(curves, d / "budget.png",
                                   title=f"{exp.name}: error against particles "
-                                        f"({'/'.join(map(str, layers))} layers, {len(exp.seeds)} seeds)"))
+                                        f"({'/'.join(map(str, layers))} layers, {len(exp.seeds)} seed{'s' if len(exp.seeds) > 1 else ''})"))
     return figs
