@@ -70,6 +70,12 @@ class GenerateStats:
         Cameras per frame.
     wall_s : float
         Wall time of the frame loop (render to last write), s; excludes ``load``.
+    total_s : float
+        Wall time of the whole :func:`generate` call, s: load, worker start-up, frames, close.
+    first_s : float
+        Wall time from the call to the first written batch (a frame, or a worker's chunk), s.
+    first_frames : int
+        Frames in that first batch.
     stages : dict of str -> float
         Summed time spent in each stage of :data:`STAGES`, s (threads' times add up,
         so the sum can exceed ``wall_s``).
@@ -78,6 +84,9 @@ class GenerateStats:
     frames: int = 0
     cameras: int = 0
     wall_s: float = 0.0
+    total_s: float = 0.0
+    first_s: float = 0.0
+    first_frames: int = 0
     stages: dict = field(default_factory=lambda: {s: 0.0 for s in STAGES})
     _lock: threading.Lock = field(default_factory=threading.Lock, repr=False, compare=False)
 
@@ -90,6 +99,20 @@ class GenerateStats:
     def fps(self) -> float:
         """Frames per second of the frame loop (all cameras of a frame count as one frame)."""
         return self.frames / self.wall_s if self.wall_s > 0 else float("nan")
+
+    #: the same as :attr:`fps`
+    fps_loop = fps
+
+    @property
+    def fps_total(self) -> float:
+        """Frames per second of the whole call (start-up included: load, worker processes, GL contexts)."""
+        return self.frames / self.total_s if self.total_s > 0 else float("nan")
+
+    @property
+    def fps_steady(self) -> float:
+        """Frames per second after the first written batch (start-up excluded)."""
+        dt = self.total_s - self.first_s
+        return (self.frames - self.first_frames) / dt if dt > 0 and self.frames > self.first_frames else float("nan")
 
     def per_frame_ms(self) -> dict:
         """Each stage's mean time per frame, ms (``load`` is per run)."""
@@ -189,25 +212,56 @@ def prepare(spec) -> Prepared:
                     mesh=mesh)
 
 
-def _post(frame: dict, cameras, joints_model, deg, rng, stats: GenerateStats, evidence=None,
-          image_format=("png", 90), index: int | None = None):
-    """Stages 3-5 for one frame (runs in a worker thread)."""
-    from bpfsim.degrade import apply_degradations
-    from bpfsim.evidence import silhouette_and_edges
-    from bpfsim.seqio import encode_frame
+@dataclass(frozen=True, eq=False)
+class _FrameJob:
+    """Everything that turns frame ``f`` into its encoded bytes (stages 2-5), given a renderer.
 
-    t0 = time.perf_counter()
-    if deg.active:
-        frame = apply_degradations(frame, cameras, joints_model, deg, rng, index=index)
-    t1 = time.perf_counter()
-    sil, edges = silhouette_and_edges(frame["image"], frame["silhouette"], **(evidence.kwargs() if evidence else {}))
-    t2 = time.perf_counter()
-    enc = encode_frame(frame["image"], sil, edges, *image_format)
-    t3 = time.perf_counter()
-    stats.add("degrade", t1 - t0)
-    stats.add("evidence", t2 - t1)
-    stats.add("encode", t3 - t2)
-    return enc
+    Picklable: the worker processes of :func:`generate` each receive one (through a file)
+    and produce exactly the bytes the serial loop would, frame by frame.
+    """
+
+    motion: object
+    cameras: list
+    frame_rngs: list
+    mesh: MeshMotion | None
+    render_body: object
+    deg: object
+    evidence: object
+    image_format: tuple
+    with_depth: bool
+    model_joints: np.ndarray | None
+
+    def render(self, renderer, f: int, stats: GenerateStats) -> dict:
+        """Stage 2 for frame ``f``."""
+        t0 = time.perf_counter()
+        if self.mesh is None:
+            frame = renderer.render(self.render_body, self.motion.configs[f], self.cameras, with_depth=self.with_depth)
+        else:
+            frame = renderer.render_surface(self.mesh.surface, self.mesh.vertices(f), self.cameras,
+                                            with_depth=self.with_depth)
+        stats.add("render", time.perf_counter() - t0)
+        return frame
+
+    def post(self, frame: dict, f: int, stats: GenerateStats):
+        """Stages 3-5 for frame ``f`` (thread-safe)."""
+        from bpfsim.degrade import apply_degradations
+        from bpfsim.evidence import silhouette_and_edges
+        from bpfsim.seqio import encode_frame
+
+        t0 = time.perf_counter()
+        if self.deg.active:
+            jm = None if self.model_joints is None else self.model_joints[f]
+            frame = apply_degradations(frame, self.cameras, jm, self.deg, self.frame_rngs[f], index=f)
+        t1 = time.perf_counter()
+        sil, edges = silhouette_and_edges(frame["image"], frame["silhouette"],
+                                          **(self.evidence.kwargs() if self.evidence else {}))
+        t2 = time.perf_counter()
+        enc = encode_frame(frame["image"], sil, edges, *self.image_format)
+        t3 = time.perf_counter()
+        stats.add("degrade", t1 - t0)
+        stats.add("evidence", t2 - t1)
+        stats.add("encode", t3 - t2)
+        return enc
 
 
 class _Done:
@@ -223,8 +277,89 @@ class _Done:
         return False
 
 
+# ------------------------------------------------------------------ worker processes
+#: frames per task handed to a worker process
+CHUNK_FRAMES = 4
+#: ``processes=None`` starts worker processes only for at least this many frames per process
+AUTO_MIN_FRAMES_PER_PROCESS = 24
+#: ``processes=None`` starts at most this many worker processes
+AUTO_MAX_PROCESSES = 8
+
+#: state of a worker process: the job file it has loaded, the job, its renderer
+_WORKER: dict = {"path": None, "job": None, "renderer": None, "backend": None}
+
+
+def available_cores() -> int:
+    """CPUs this process may run on (``os.sched_getaffinity``; ``os.cpu_count`` where it is missing)."""
+    import os
+
+    try:
+        return len(os.sched_getaffinity(0))
+    except AttributeError:  # pragma: no cover - not Linux
+        return os.cpu_count() or 1
+
+
+def auto_processes(frames: int, cores: int | None = None) -> int:
+    """Worker processes :func:`generate` uses with ``processes=None``: one per core (at most
+    :data:`AUTO_MAX_PROCESSES`), but none (1, in-process) for fewer than
+    :data:`AUTO_MIN_FRAMES_PER_PROCESS` frames per process -- a worker takes 1-2 s to start --
+    and none inside a daemonic process (which may not have children, e.g. a pool worker)."""
+    import multiprocessing
+
+    if multiprocessing.current_process().daemon:
+        return 1
+    cores = available_cores() if cores is None else cores
+    return max(1, min(cores, AUTO_MAX_PROCESSES, frames // AUTO_MIN_FRAMES_PER_PROCESS))
+
+
+def _worker_init(lp_threads: str | None) -> None:
+    """Start of a worker process: llvmpipe and OpenCV threads (before any GL context exists)."""
+    import os
+
+    import cv2
+
+    if lp_threads is not None:
+        os.environ["LP_NUM_THREADS"] = lp_threads
+    cv2.setNumThreads(1)   # the processes are the parallelism
+
+
+def _worker_renderer(backend: str):
+    from bpfsim.render import make_renderer
+
+    if _WORKER["renderer"] is None or _WORKER["backend"] != backend:
+        if _WORKER["renderer"] is not None:
+            _WORKER["renderer"].close()
+        _WORKER["renderer"], _WORKER["backend"] = make_renderer(backend), backend
+    return _WORKER["renderer"]
+
+
+def _worker_warm(backend: str) -> None:
+    """First task of every worker: import the stages and make the renderer (while the parent loads)."""
+    import bpfsim.degrade  # noqa: F401
+    import bpfsim.evidence  # noqa: F401
+    import bpfsim.seqio  # noqa: F401
+
+    _worker_renderer(backend)
+
+
+def _worker_chunk(job_path: str, backend: str, start: int, stop: int):
+    """Frames ``start .. stop - 1``, encoded, and the stage times spent on them."""
+    import pickle
+
+    if _WORKER["path"] != job_path:
+        with open(job_path, "rb") as fh:
+            _WORKER["job"] = pickle.load(fh)
+        _WORKER["path"] = job_path
+    job: _FrameJob = _WORKER["job"]
+    renderer = _worker_renderer(backend)
+    stats = GenerateStats()
+    out = [job.post(job.render(renderer, f, stats), f, stats) for f in range(start, stop)]
+    return out, stats.stages
+
+
 def generate(spec, out_path, *, frames: int | None = None, renderer=None, workers: int = 2,
-             progress: bool = False, stats: GenerateStats | None = None, prepared: Prepared | None = None) -> Path:
+             processes: int | None = None, progress: bool = False, stats: GenerateStats | None = None,
+             prepared: Prepared | None = None) -> Path:
     """Render a scene and write its sequence MCAP (see the module docs).
 
     Parameters
@@ -235,11 +370,17 @@ def generate(spec, out_path, *, frames: int | None = None, renderer=None, worker
     frames : int, optional
         Only the first ``frames`` frames (default: all).
     renderer : bpfsim.render.Renderer, optional
-        Use this renderer (the caller keeps ownership and closes it); default: one
-        made from ``spec.render.backend`` and closed here.
+        Use this renderer (the caller keeps ownership and closes it), in this process;
+        default: one made from ``spec.render.backend`` (in each worker process, if any)
+        and closed here.
     workers : int, optional
-        Threads for degrade + evidence + encode; 0 runs them in the calling thread, one
-        frame after the other (no overlap with rendering).
+        In-process path only: threads for degrade + evidence + encode; 0 runs them in the
+        calling thread, one frame after the other (no overlap with rendering).
+    processes : int, optional
+        Worker processes that render, degrade, evaluate and encode frames (in chunks of
+        :data:`CHUNK_FRAMES`) while this process writes them in order; 1: none, all in this
+        process.  Default (None): :func:`auto_processes` -- one per core for long enough
+        runs.  Ignored (1) when ``renderer`` is given.  The file is the same either way.
     progress : bool, optional
         Show progress on stderr (:func:`bpfsim.progress.progress`: a bar on a terminal, plain lines in a log).
     stats : GenerateStats, optional
@@ -255,7 +396,7 @@ def generate(spec, out_path, *, frames: int | None = None, renderer=None, worker
     Raises
     ------
     ValueError
-        Bad ``frames``/``workers``, or any error of the stages; no output file is left.
+        Bad ``frames``/``workers``/``processes``, or any error of the stages; no output file is left.
     ImportError
         The pyrender backend without pyrender/OSMesa.
     """
@@ -265,77 +406,151 @@ def generate(spec, out_path, *, frames: int | None = None, renderer=None, worker
 
     if isinstance(workers, bool) or not isinstance(workers, int) or workers < 0:
         raise ValueError(f"generate: workers must be an integer >= 0, got {workers!r}")
+    if processes is not None and (isinstance(processes, bool) or not isinstance(processes, int) or processes < 1):
+        raise ValueError(f"generate: processes must be an integer >= 1 or None, got {processes!r}")
     stats = GenerateStats() if stats is None else stats
+    t_call = time.perf_counter()
     out_path = Path(out_path)
+    frames_ok = frames is None or (isinstance(frames, int) and not isinstance(frames, bool) and frames >= 1)
 
-    t0 = time.perf_counter()
-    prep = prepare(spec) if prepared is None else prepared
-    stats.add("load", time.perf_counter() - t0)
-    motion, cameras = prep.motion, prep.cameras
-    F = motion.n_frames
-    if frames is not None:
-        if isinstance(frames, bool) or not isinstance(frames, int) or not 1 <= frames <= F:
-            raise ValueError(f"generate: frames must be an integer in 1..{F} (the scene has {F}), got {frames!r}")
-        F = frames
-    stats.cameras = len(cameras)
-    deg = spec.degradations
-    with_depth = deg.occluder is not None
-    fmt = (spec.render.image_format, spec.render.jpeg_quality)
-    model_joints = joint_centres(motion.body, motion.configs[:F]) if deg.shadow else None
+    # worker processes start before the load stage, so that their imports overlap it
+    pool, n_proc = None, 1
+    if renderer is None and processes != 1 and frames_ok:
+        guess = frames or (prepared.motion.n_frames if prepared is not None else 10 ** 9)
+        n_proc = auto_processes(guess) if processes is None else processes
+        if n_proc > 1:
+            pool = _start_pool(n_proc, spec.render.backend)
 
-    mesh = prep.mesh
-    render_body = motion.body
-    if mesh is None and spec.body.girth_scale != 1.0:      # cones wider/thinner than the tracker's
-        render_body = dataclasses.replace(motion.body, radii=motion.body.radii * spec.body.girth_scale)
-    true_cameras = None if prep.given_cameras is cameras else cameras
+    try:
+        t0 = time.perf_counter()
+        prep = prepare(spec) if prepared is None else prepared
+        stats.add("load", time.perf_counter() - t0)
+        motion, cameras = prep.motion, prep.cameras
+        F = motion.n_frames
+        if frames is not None:
+            if not frames_ok or frames > F:
+                raise ValueError(f"generate: frames must be an integer in 1..{F} (the scene has {F}), got {frames!r}")
+            F = frames
+        if pool is not None and processes is None and auto_processes(F) == 1:
+            pool.shutdown(wait=False, cancel_futures=True)       # fewer frames than guessed: stay here
+            pool, n_proc = None, 1
+        stats.cameras = len(cameras)
+        deg = spec.degradations
+        mesh = prep.mesh
+        render_body = motion.body
+        if mesh is None and spec.body.girth_scale != 1.0:      # cones wider/thinner than the tracker's
+            render_body = dataclasses.replace(motion.body, radii=motion.body.radii * spec.body.girth_scale)
+        job = _FrameJob(motion=motion, cameras=cameras, frame_rngs=prep.frame_rngs, mesh=mesh,
+                        render_body=render_body, deg=deg, evidence=spec.evidence,
+                        image_format=(spec.render.image_format, spec.render.jpeg_quality),
+                        with_depth=deg.occluder is not None,
+                        model_joints=joint_centres(motion.body, motion.configs[:F]) if deg.shadow else None)
+        true_cameras = None if prep.given_cameras is cameras else cameras
+        out_path.parent.mkdir(parents=True, exist_ok=True)
+        bar = progress_bar(total=F, unit="frame", desc=spec.name, disable=not progress, leave=False)
+        try:
+            with SequenceWriter(out_path, scene_toml=spec.text, scene=spec.to_dict(), body=motion.body,
+                                cameras=prep.given_cameras, fps=motion.fps, true_cameras=true_cameras) as writer:
 
-    own_renderer = renderer is None
-    if own_renderer:
+                def write(f, encoded):
+                    """Write frames ``f, f + 1, ...`` (one batch) in order."""
+                    tw = time.perf_counter()
+                    for k, enc in enumerate(encoded):
+                        writer.write_frame(f + k, enc, motion.configs[f + k], motion.joints[f + k],
+                                           motion.labels[f + k])
+                    now = time.perf_counter()
+                    stats.add("write", now - tw)
+                    if stats.first_frames == 0:
+                        stats.first_s, stats.first_frames = now - t_call, len(encoded)
+                    stats.frames += len(encoded)
+                    bar.update(len(encoded))
+
+                t_loop = time.perf_counter()
+                if pool is None:
+                    _frames_here(job, F, renderer, spec.render.backend, workers, stats, write)
+                else:
+                    _frames_in_processes(job, F, pool, n_proc, spec.render.backend, stats, write)
+            stats.wall_s += time.perf_counter() - t_loop
+        finally:
+            bar.close()
+    finally:
+        if pool is not None:
+            pool.shutdown(wait=True, cancel_futures=True)
+        stats.total_s += time.perf_counter() - t_call
+    return out_path
+
+
+def _start_pool(n: int, backend: str):
+    """``n`` spawned worker processes, each already importing the stages (see :func:`_worker_warm`)."""
+    import multiprocessing
+    import os
+    from concurrent.futures import ProcessPoolExecutor
+
+    # llvmpipe's render threads: the processes share the cores (unless the user chose)
+    lp = None if "LP_NUM_THREADS" in os.environ else str(max(1, available_cores() // n))
+    pool = ProcessPoolExecutor(max_workers=n, mp_context=multiprocessing.get_context("spawn"),
+                               initializer=_worker_init, initargs=(lp,))
+    for _ in range(n):
+        pool.submit(_worker_warm, backend)
+    return pool
+
+
+def _frames_here(job: _FrameJob, F: int, renderer, backend: str, workers: int, stats: GenerateStats, write) -> None:
+    """The in-process loop: render here, stages 3-5 in ``workers`` threads, write in order."""
+    own = renderer is None
+    if own:
         from bpfsim.render import make_renderer
 
-        renderer = make_renderer(spec.render.backend)
-    out_path.parent.mkdir(parents=True, exist_ok=True)
+        renderer = make_renderer(backend)
     pending: deque = deque()
-    bar = progress_bar(total=F, unit="frame", desc=spec.name, disable=not progress, leave=False)
     pool = ThreadPoolExecutor(max_workers=max(workers, 1), thread_name_prefix="bpfsim-generate")
     try:
-        with SequenceWriter(out_path, scene_toml=spec.text, scene=spec.to_dict(), body=motion.body,
-                            cameras=prep.given_cameras, fps=motion.fps, true_cameras=true_cameras) as writer:
-
-            def write_oldest():
-                f, fut = pending.popleft()
-                enc = fut.result()
-                tw = time.perf_counter()
-                writer.write_frame(f, enc, motion.configs[f], motion.joints[f], motion.labels[f])
-                stats.add("write", time.perf_counter() - tw)
-                stats.frames += 1
-                bar.update(1)
-
-            t_loop = time.perf_counter()
-            for f in range(F):
-                tr = time.perf_counter()
-                if mesh is None:
-                    frame = renderer.render(render_body, motion.configs[f], cameras, with_depth=with_depth)
-                else:
-                    frame = renderer.render_surface(mesh.surface, mesh.vertices(f), cameras, with_depth=with_depth)
-                stats.add("render", time.perf_counter() - tr)
-                jm = None if model_joints is None else model_joints[f]
-                if workers:
-                    pending.append((f, pool.submit(_post, frame, cameras, jm, deg, prep.frame_rngs[f], stats,
-                                                          spec.evidence, fmt, f)))
-                else:
-                    pending.append((f, _Done(_post(frame, cameras, jm, deg, prep.frame_rngs[f], stats, spec.evidence, fmt,
-                                                   f))))
-                while len(pending) > workers:
-                    write_oldest()
-            while pending:
-                write_oldest()
-        stats.wall_s += time.perf_counter() - t_loop
+        for f in range(F):
+            frame = job.render(renderer, f, stats)
+            if workers:
+                pending.append((f, pool.submit(job.post, frame, f, stats)))
+            else:
+                pending.append((f, _Done(job.post(frame, f, stats))))
+            while len(pending) > workers:
+                g, fut = pending.popleft()
+                write(g, [fut.result()])
+        while pending:
+            g, fut = pending.popleft()
+            write(g, [fut.result()])
     finally:
         for _, fut in pending:
             fut.cancel()
         pool.shutdown(wait=True, cancel_futures=True)
-        bar.close()
-        if own_renderer:
+        if own:
             renderer.close()
-    return out_path
+
+
+def _frames_in_processes(job: _FrameJob, F: int, pool, n_proc: int, backend: str, stats: GenerateStats, write) -> None:
+    """Chunks of frames rendered and encoded by the worker processes; written here, in order."""
+    import os
+    import pickle
+    import tempfile
+
+    fd, job_path = tempfile.mkstemp(prefix="bpfsim-generate-", suffix=".pickle")
+    pending: deque = deque()
+    try:
+        with os.fdopen(fd, "wb") as fh:
+            pickle.dump(job, fh, protocol=pickle.HIGHEST_PROTOCOL)
+        chunks = deque((a, min(a + CHUNK_FRAMES, F)) for a in range(0, F, CHUNK_FRAMES))
+        depth = 2 * n_proc          # chunks in flight: every worker busy, memory bounded
+        while chunks or pending:
+            while chunks and len(pending) < depth:
+                a, b = chunks.popleft()
+                pending.append((a, pool.submit(_worker_chunk, job_path, backend, a, b)))
+            a, fut = pending.popleft()
+            encoded, stages = fut.result()
+            for s, t in stages.items():
+                stats.add(s, t)
+            write(a, encoded)
+    finally:
+        for _, fut in pending:
+            fut.cancel()
+        try:
+            os.unlink(job_path)
+        except OSError:
+            pass

@@ -248,6 +248,92 @@ class _ContextProgramCache:
         self._program_cache = {}
 
 
+def _fast_program_class(base):
+    """``base`` (pyrender's ``ShaderProgram``) with uniform locations looked up once per program.
+
+    pyrender asks GL for a uniform's location on every ``set_uniform`` (about 180 per
+    camera here); the values sent, their GL types and the silent skipping of unknown
+    names are pyrender's own.
+    """
+    from OpenGL.GL import glGetUniformLocation, glUniform1f, glUniform1i, glUniform1ui
+
+    funcs = base._FUNC_MAP
+
+    class _Program(base):
+        def set_uniform(self, name, value, unsigned=False):
+            key = (self._program_id, name)
+            locs = self.__dict__.setdefault("_bpf_locs", {})
+            loc = locs.get(key)
+            if loc is None:
+                loc = locs[key] = glGetUniformLocation(self._program_id, name)
+            if loc == -1:
+                return
+            try:
+                if isinstance(value, np.ndarray):
+                    if value.ndim == 1:
+                        if np.issubdtype(value.dtype, np.unsignedinteger) or unsigned:
+                            dtype, value = "u", value.astype(np.uint32)
+                        elif np.issubdtype(value.dtype, np.integer):
+                            dtype, value = "i", value.astype(np.int32)
+                        else:
+                            dtype, value = "f", value.astype(np.float32)
+                        funcs[(value.shape[0], dtype)](loc, 1, value)
+                    else:
+                        funcs[(value.shape[0], value.shape[1])](loc, 1, True, value)
+                elif isinstance(value, float):
+                    glUniform1f(loc, value)
+                elif isinstance(value, int):      # bool included, as int(value)
+                    (glUniform1ui if unsigned else glUniform1i)(loc, int(value))
+            except Exception:   # pyrender ignores uniforms it cannot set
+                pass
+
+    return _Program
+
+
+def _raw_readers(renderer, buffers):
+    """Replacements for pyrender's ``Renderer.read_depth_buf`` / ``read_color_buf`` (see module docs).
+
+    Under OSMesa pyrender draws straight into the context's buffer (no framebuffer
+    object, no multisampling) and reads it back with these two methods.  Ours read GL's
+    bottom-up rows into ``buffers`` -- a colour ``(h, w, 4)`` uint8 and a depth
+    ``(h, w)`` float32 array, reused every frame -- without pyrender's flip and without
+    linearising the depth: window depth is 1.0 exactly where nothing was drawn (the
+    depth test is ``GL_LESS`` against a buffer cleared to 1.0), which is where pyrender's
+    linear depth is 0.  The colour comes back as RGBA, the layout the remap wants.
+    """
+    from OpenGL import GL
+    from OpenGL.raw.GL.VERSION.GL_1_0 import glReadPixels
+
+    rgba, depth = buffers
+    h, w = depth.shape
+
+    def read(fmt, kind, out):
+        GL.glBindFramebuffer(GL.GL_READ_FRAMEBUFFER, 0)
+        GL.glReadBuffer(GL.GL_FRONT)
+        GL.glPixelStorei(GL.GL_PACK_ALIGNMENT, 1)
+        glReadPixels(0, 0, w, h, fmt, kind, out.ctypes.data_as(ctypes.c_void_p))
+        return out
+
+    def read_depth_buf():
+        return read(GL.GL_DEPTH_COMPONENT, GL.GL_FLOAT, depth)
+
+    def read_color_buf():
+        return read(GL.GL_RGBA, GL.GL_UNSIGNED_BYTE, rgba)
+
+    return read_depth_buf, read_color_buf
+
+
+def _linear_depth(window: np.ndarray, znear: float, zfar: float) -> np.ndarray:
+    """Camera depth (m) from window depth, 0 where nothing was drawn: pyrender's formula, operation by operation."""
+    depth = window.copy()
+    inf = depth == 1.0
+    depth = 2.0 * depth - 1.0
+    noninf = np.logical_not(inf)
+    depth[noninf] = (2.0 * znear * zfar) / (zfar + znear - depth[noninf] * (zfar - znear))
+    depth[inf] = 0.0
+    return depth
+
+
 class _View:
     """One GL context + scene for one canvas size."""
 
@@ -260,7 +346,15 @@ class _View:
             self.gl = pyrender.OffscreenRenderer(viewport_width=size[0], viewport_height=size[1])
         except Exception as exc:
             raise ImportError(f"cannot create an off-screen GL context ({type(exc).__name__}: {exc}); {_HINT}") from exc
-        self.gl._renderer._program_cache = _ContextProgramCache(ShaderProgramCache, ShaderProgram)
+        self.gl._renderer._program_cache = _ContextProgramCache(ShaderProgramCache, _fast_program_class(ShaderProgram))
+        w, h = size
+        self.buffers = (np.empty((h, w, 4), np.uint8), np.empty((h, w), np.float32))
+        # OSMesa: pyrender reads the context's buffer back with two methods, replaced by raw readers;
+        # with framebuffer objects (EGL) it reads them itself, and render_raw converts
+        self.raw = not self.gl._platform.supports_framebuffers()
+        if self.raw:
+            self.gl._renderer.read_depth_buf, self.gl._renderer.read_color_buf = _raw_readers(self.gl._renderer,
+                                                                                              self.buffers)
         bg = np.append(renderer.background / 255.0, 1.0)
         self.scene = pyrender.Scene(bg_color=bg, ambient_light=np.full(3, renderer.ambient))
         self.camera = pyrender.IntrinsicsCamera(fx=1.0, fy=1.0, cx=0.0, cy=0.0,
@@ -276,6 +370,31 @@ class _View:
         self.body_token = None
         self.surface_node = None
         self.materials = {}
+
+    def render_raw(self, flags) -> tuple:
+        """Render the scene: ``(rgba (h, w, 4) uint8, window depth (h, w) float32)``, bottom row first.
+
+        Alpha is 255 where the body was drawn, 0 elsewhere; window depth is 1.0 where nothing was.
+        The arrays are this view's buffers, overwritten by the next call.
+        """
+        import cv2
+
+        colour, depth = self.gl.render(self.scene, flags)
+        if not self.raw:   # pragma: no cover - EGL: pyrender's top-down RGB and linear depth
+            rgba, window = self.buffers
+            cv2.cvtColor(colour[::-1], cv2.COLOR_RGB2RGBA, dst=rgba)
+            self._linear = depth[::-1]
+            np.copyto(window, np.where(self._linear > 0, np.float32(0.0), np.float32(1.0)))
+            colour, depth = rgba, window
+        # the body is where a fragment was drawn (window depth < 1): alpha 255 there
+        cv2.mixChannels([cv2.compare(depth, 1.0, cv2.CMP_LT)], [colour], [0, 3])
+        return colour, depth
+
+    def linear_depth(self, window: np.ndarray) -> np.ndarray:
+        """Camera depth (m), 0 where nothing was drawn, of the last :meth:`render_raw` (bottom row first)."""
+        if not self.raw:   # pragma: no cover - EGL
+            return self._linear
+        return _linear_depth(window, self.camera.znear, self.camera.zfar)
 
     def set_model(self, model: BodyModel, renderer: "PyrenderRenderer"):
         if self.surface_node is not None:
@@ -491,24 +610,20 @@ class PyrenderRenderer(Renderer):
             pose = opencv_to_opengl_pose(cam.R, cam.t)
             view.scene.set_pose(view.cam_node, pose)
             view.scene.set_pose(view.head_node, pose)
-            colour, depth = view.gl.render(view.scene, self._flags)
+            rgba, window = view.render_raw(self._flags)    # GL's rows: bottom first
             t1 = time.perf_counter()
-            # pyrender flips GL's bottom-up rows with a negative-stride view: undo that view
-            # (free) and let the remap maps, which are built bottom-up, do the flip
-            colour_up, depth_up = colour[::-1], depth[::-1]
+            depth_up = view.linear_depth(window) if with_depth else None
             if opt.maps is None:
-                images[ci] = colour
-                np.greater(depth, 0.0, out=sils[ci])
+                cv2.cvtColor(rgba[::-1], cv2.COLOR_RGBA2RGB, dst=images[ci])
+                np.greater_equal(rgba[::-1, :, 3], 128, out=sils[ci])
                 if with_depth:
-                    depths[ci] = depth
+                    depths[ci] = depth_up[::-1]
             else:
-                alpha = cv2.compare(depth_up, 0.0, cv2.CMP_GT)          # 255 on the body
-                rgba = cv2.cvtColor(colour_up, cv2.COLOR_RGB2RGBA)
-                cv2.mixChannels([alpha], [rgba], [0, 3])
+                # the remap maps are built bottom-up: they undo GL's row order too
                 out = cv2.remap(rgba, opt.maps[0], opt.maps[1], cv2.INTER_LINEAR,
                                 borderMode=cv2.BORDER_CONSTANT, borderValue=border)
                 cv2.cvtColor(out, cv2.COLOR_RGBA2RGB, dst=images[ci])
-                np.greater_equal(cv2.extractChannel(out, 3), 128, out=sils[ci])
+                np.greater_equal(out[:, :, 3], 128, out=sils[ci])
                 if with_depth:
                     depths[ci] = cv2.remap(depth_up, opt.maps[0], opt.maps[1], cv2.INTER_NEAREST,
                                            borderMode=cv2.BORDER_CONSTANT, borderValue=0.0)
