@@ -90,6 +90,10 @@ WORKER_ENV = {"OMP_NUM_THREADS": "1", "OPENBLAS_NUM_THREADS": "1", "MKL_NUM_THRE
               "NUMBA_NUM_THREADS": "1"}
 
 
+#: seconds a local cluster may take to close (its workers exit) before it is left to end with the driver
+CLOSE_TIMEOUT_S = 60.0
+
+
 def default_workers() -> int:
     """Worker processes when none are asked for: the cores this process may run on."""
     try:
@@ -128,7 +132,11 @@ def connect(workers: int | None = None, scheduler: str | None = None):
         finally:
             client.close()
     finally:
-        cluster.close()
+        try:
+            cluster.close(timeout=CLOSE_TIMEOUT_S)
+        except Exception as exc:      # a slow worker exit on a loaded machine: the work is done
+            print(f"bpfsim: warning: the local dask cluster did not close within {CLOSE_TIMEOUT_S:.0f} s "
+                  f"({type(exc).__name__}); its worker processes end with this one", file=sys.stderr)
 
 
 # ------------------------------------------------------------------- in the worker

@@ -153,11 +153,35 @@ def test_unknown_key_names_file_and_key(tmp_path, text, key):
     (GOOD + 'noise_cov = "diag"\n', "run[0].noise_cov: must be one of ['full', 'diagonal'], got 'diag'"),
     (GOOD + '[figures]\nruns = ["b"]\n', "figures.runs: no [[run]] is labelled 'b' (labels: a)"),
     (GOOD + '[figures]\nruns = []\n', "figures.runs: must be a non-empty list of run labels"),
+    (GOOD + '[budget]\nparticles = []\n', "budget.particles: must be a non-empty list of particle counts"),
+    (GOOD + '[budget]\nparticles = [10, 0]\n', "budget.particles: must be a non-empty list of particle counts"),
+    (GOOD + '[budget]\nparticles = [10, 10]\n', "budget.particles: must be distinct, got [10, 10]"),
+    (GOOD + "particles = 20\n[budget]\nparticles = [10]\n", "run[0].particles: cannot be combined with [budget]"),
+    (GOOD + '[[run]]\nlabel = "a-p10"\nmethod = "apf"\n[budget]\nparticles = [10]\n',
+     "budget: the expanded label 'a-p10' is also a [[run]] label"),
+    (GOOD + '[budget]\nparticles = [10]\n[figures]\nruns = ["a"]\n', "figures.runs: no [[run]] is labelled 'a' (labels: a-p10)"),
 ])
 def test_bad_values_name_file_and_key(tmp_path, text, needle):
     with pytest.raises(ValueError) as exc:
         _parse(tmp_path, text)
     assert str(exc.value).startswith(str(tmp_path / "bad.toml")) and needle in str(exc.value)
+
+
+def test_budget_crosses_every_run_with_every_particle_count(tmp_path):
+    exp = _parse(tmp_path, GOOD + '[[run]]\nlabel = "h"\nmethod = "hmm"\nlayers = 3\n[budget]\nparticles = [10, 20]\n')
+    assert exp.budget == (10, 20)
+    assert [(r.label, r.method, r.particles, r.layers, r.budget_of) for r in exp.runs] == [
+        ("a-p10", "apf", 10, 5, "a"), ("a-p20", "apf", 20, 5, "a"), ("h-p10", "hmm", 10, 3, "h"), ("h-p20", "hmm", 20, 3, "h")]
+
+
+def test_shipped_budget_experiment():
+    exp = load_experiment(SCENES / "budget-walk.toml")
+    assert exp.budget == (10, 20, 40, 80, 160) and exp.seeds == (1, 2, 3, 4, 5) and exp.scene.name == "walk-s16.toml"
+    assert exp.frames is None and exp.pca_floor                         # the whole walk
+    assert [(r.budget_of, r.method, r.particles, r.layers, r.noise_cov) for r in exp.runs] == [
+        (lab, m, n, 5, "diagonal") for lab, m in (("apf-diag", "apf"), ("hmm-diag", "hmm"), ("hybrid-diag", "hybrid"))
+        for n in (10, 20, 40, 80, 160)]
+    assert exp.figures.runs == ("apf-diag-p20", "hmm-diag-p20", "hybrid-diag-p20")
 
 
 def test_shipped_experiment_files_parse():
@@ -251,12 +275,41 @@ def test_rerun_reuses_everything(tiny, capsys):
     files = [res.sequence_path, res.models_dir / "manifest.json"] + \
             [p for per in res.run_files.values() for p in per.values()]
     before = [p.stat().st_mtime_ns for p in files]
-    assert main(["experiment", str(path), "--quiet", "--no-figures"]) == 0
+    assert main(["experiment", str(path), "--quiet", "--no-figures", "--workers", "1"]) == 0
     assert [p.stat().st_mtime_ns for p in files] == before
     out = capsys.readouterr().out
     assert "| apf | apf | 8 x 2 | edge+silhouette | diagonal | 2 |" in out \
         and "| hmm | hmm | 8 x 2 | edge+silhouette+coverage | full | 2 |" in out
     assert "wrote " in out and "results.csv" in out
+
+
+def test_run_keys_cover_the_sequence_and_models_contents(tiny, tmp_path):
+    """A run is reused by its key: settings, frames and the bytes of sequence and models."""
+    import dataclasses
+
+    from bpfsim.experiment import (ModelsRef, SequenceRef, dir_sha256, file_sha256, finished_run, key_file,
+                                   track_jobs)
+
+    _, res = tiny
+    seq = SequenceRef(res.sequence_path, file_sha256(res.sequence_path), len(read_run(res.run_files["apf"][1]).frames))
+    models = ModelsRef(res.models_dir, dir_sha256(res.models_dir))
+    jobs = track_jobs(res.experiment)
+    assert [finished_run(j, seq, models) for j in jobs] == ["key"] * 4
+    job = jobs[0]
+    assert finished_run(job, dataclasses.replace(seq, sha256="0" * 64), models) is None     # other sequence bytes
+    assert finished_run(job, seq, dataclasses.replace(models, sha256="0" * 64)) is None     # other models
+    assert finished_run(job, dataclasses.replace(seq, n_frames=seq.n_frames - 1), models) is None   # other frames
+    assert finished_run(dataclasses.replace(job, seed=7), seq, models) is None               # no such run
+    # a key file from before the run file was replaced does not count
+    kf = key_file(job.output)
+    rec = json.loads(kf.read_text())
+    assert rec["key"] and rec["inputs"]["sequence_sha256"] == seq.sha256 and rec["run_file"] == job.output.name
+    kf.write_text(json.dumps(dict(rec, mtime_ns=rec["mtime_ns"] - 1)))
+    assert finished_run(job, seq, models) is None
+    # a run file from before run keys passes the earlier rule and is given its key
+    kf.unlink()
+    assert finished_run(job, seq, models) == "adopted" and json.loads(kf.read_text())["key"] == rec["key"]
+    assert finished_run(job, seq, models) == "key"
 
 
 def test_compare_prints_both_runs(tiny, capsys, tmp_path):

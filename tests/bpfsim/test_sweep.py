@@ -39,6 +39,22 @@ def dataclasses_replace(exp, subj):
     return dataclasses.replace(exp, hold_out=(subj,), sweep=None)
 
 
+def test_sweep_experiments_one_per_subject_trained_without_it(tmp_path):
+    import dataclasses
+
+    from bpfsim.sweep import sweep_experiments
+
+    exp = dataclasses.replace(load_experiment(SCENES / "loso-walk.toml"), output=tmp_path)
+    subs = sweep_experiments(exp)
+    assert [s for s, _ in subs] == ["35", "07", "16", "12", "55", "32", "06", "10"]
+    for subj, sub in subs:
+        assert (sub.name, sub.output, sub.hold_out, sub.sweep, sub.runs) == \
+            (f"loso-walk-s{subj}", tmp_path / f"s{subj}", (subj,), None, exp.runs)
+        assert (sub.scene_text is None) == (subj == "16")
+        if subj != "16":        # the generated scene, kept for the record
+            assert (tmp_path / "scenes" / f"loso-walk-s{subj}.toml").read_text().endswith(sub.scene_text)
+
+
 def test_loso_combo_sweeps_the_subjects_that_walk_and_jog():
     exp = load_experiment(SCENES / "loso-combo.toml")
     assert sweep_subjects(exp.sweep) == ["35", "16"]
