@@ -108,6 +108,9 @@ ESTIMATE_RGBA = (1.0, 0.55, 0.1, 0.8)
 #: per-frame fields that measure time, not tracking: they differ between identical runs
 TIMING_FIELDS = ("seconds", "init_seconds", "reinit_seconds")
 
+#: frames of true poses whose forward kinematics the writer computes in one call
+TRUTH_BLOCK = 64
+
 #: topics copied verbatim from the sequence file (``/cam{i}/calibration`` for every camera, and ``/tf``)
 STATIC_TOPICS = ("/tf",)
 
@@ -183,32 +186,59 @@ def _list(a):
     return [None if not np.isfinite(v) else float(v) for v in np.ravel(a)]
 
 
-def cone_scene(model: B.BodyModel, x: np.ndarray, entity_id: str, rgba, t_ns: int):
-    """A ``foxglove.SceneEntity`` drawing the cone body of configuration ``x`` (31,)."""
-    from foxglove_schemas_protobuf.SceneEntity_pb2 import SceneEntity
-    from scipy.spatial.transform import Rotation
+def shortest_arc_z(d: np.ndarray) -> np.ndarray:
+    """Unit quaternions ``(..., 4)``, ``x, y, z, w``, turning ``+z`` onto the unit vectors ``d`` (..., 3).
 
-    pose = B.forward(model, x)
+    The shortest arc in closed form: the axis is ``z x d = (-d_y, d_x, 0)``, the angle
+    ``acos(d_z)``, and with ``q = (z x d, 1 + z . d)`` normalised both come out at once
+    (half-angle identities).  For ``d = -z`` (no unique axis) the half turn about ``+y``.
+    The same rotation as ``scipy.spatial.transform.Rotation.align_vectors([d], [z])``,
+    same sign, to float precision (tested), without its per-call overhead (~0.2 ms).
+    """
+    d = np.asarray(d, float)
+    q = np.stack([-d[..., 1], d[..., 0], np.zeros(d.shape[:-1]), 1.0 + d[..., 2]], axis=-1)
+    n = np.linalg.norm(q, axis=-1, keepdims=True)
+    anti = n[..., 0] < 1e-12
+    q = q / np.where(anti[..., None], 1.0, n)
+    q[anti] = (0.0, 1.0, 0.0, 0.0)
+    return q
+
+
+def cone_scene(model: B.BodyModel, x: np.ndarray, entity_id: str, rgba, t_ns: int, pose=None):
+    """A ``foxglove.SceneEntity`` drawing the cone body of configuration ``x`` (31,).
+
+    ``pose``: the segments' ``(start, end)`` points, each (S, 3) m, when already
+    computed (forward kinematics of ``x``); otherwise they are computed here.
+    """
+    from foxglove_schemas_protobuf.SceneEntity_pb2 import SceneEntity
+
+    if pose is None:
+        fk = B.forward(model, x)
+        a, b = fk.start[0], fk.end[0]
+    else:
+        a, b = (np.asarray(p, float).reshape(-1, 3) for p in pose)
     ent = SceneEntity()
     ent.timestamp.FromNanoseconds(t_ns)
     ent.frame_id = "world"
     ent.id = entity_id
-    a, b = pose.start[0], pose.end[0]
     d = b - a
     L = np.linalg.norm(d, axis=1)
-    z = np.array([0.0, 0.0, 1.0])
+    with np.errstate(divide="ignore", invalid="ignore"):
+        q = shortest_arc_z(d / L[:, None]).tolist()
+    mid = (0.5 * (a + b)).tolist()
+    radii = np.asarray(model.radii, float)
+    rmax = radii.max(axis=1)
+    r, g, bl, al = (float(v) for v in rgba)
     for s in range(len(B.SEGMENTS)):
-        r0, r1 = model.radii[s]
-        rmax = max(r0, r1)
-        rot, _ = Rotation.align_vectors([d[s] / L[s]], [z])
-        q = rot.as_quat()
         c = ent.cylinders.add()
-        c.pose.position.x, c.pose.position.y, c.pose.position.z = (0.5 * (a[s] + b[s])).tolist()
-        c.pose.orientation.x, c.pose.orientation.y, c.pose.orientation.z, c.pose.orientation.w = q.tolist()
-        c.size.x = c.size.y = 2 * rmax
+        pos, ori = c.pose.position, c.pose.orientation
+        pos.x, pos.y, pos.z = mid[s]
+        ori.x, ori.y, ori.z, ori.w = q[s]
+        c.size.x = c.size.y = 2 * rmax[s]
         c.size.z = L[s]
-        c.bottom_scale, c.top_scale = r0 / rmax, r1 / rmax
-        c.color.r, c.color.g, c.color.b, c.color.a = rgba
+        c.bottom_scale, c.top_scale = radii[s, 0] / rmax[s], radii[s, 1] / rmax[s]
+        col = c.color
+        col.r, col.g, col.b, col.a = r, g, bl, al
     return ent
 
 
@@ -263,6 +293,7 @@ class RunWriter:
             self.partial.unlink(missing_ok=True)
             raise
         self._SceneUpdate = SceneUpdate
+        self._truth_block = (-1, None, None)
 
     def frame(self, t: int, rec: dict) -> None:
         """Write frame ``t`` (the ``record`` of :func:`bpfsim.tracking.track_sequence`)."""
@@ -293,12 +324,24 @@ class RunWriter:
         self.out.write_proto(self._joints, t_ns, joints_cloud(rec["joints"], ESTIMATE_RGBA, t_ns), t)
         self.out.write_proto(self._truth_joints, t_ns, joints_cloud(self.truth_joints[t], TRUTH_RGBA, t_ns), t)
         upd = self._SceneUpdate()
-        upd.entities.append(cone_scene(self.body, self.truth[t], "truth", TRUTH_RGBA, t_ns))
+        upd.entities.append(cone_scene(self.body, self.truth[t], "truth", TRUTH_RGBA, t_ns,
+                                       pose=self._truth_segments(t)))
         if est is not None:
-            upd.entities.append(cone_scene(self.body, est, "estimate", ESTIMATE_RGBA, t_ns))
+            upd.entities.append(cone_scene(self.body, est, "estimate", ESTIMATE_RGBA, t_ns,
+                                           pose=rec.get("segments")))
         self.out.write_proto(self._scene, t_ns, upd)
         self.out.flush()
         self.n_frames += 1
+
+    def _truth_segments(self, t: int):
+        """The true pose's segment ``(start, end)`` points (10, 3) m at frame ``t``: forward kinematics
+        of :data:`TRUTH_BLOCK` frames at a time (one vectorised call instead of one per frame)."""
+        k0 = t - t % TRUTH_BLOCK
+        if self._truth_block[0] != k0:
+            fk = B.forward(self.body, self.truth[k0:k0 + TRUTH_BLOCK])
+            self._truth_block = (k0, fk.start, fk.end)
+        _, start, end = self._truth_block
+        return start[t - k0], end[t - k0]
 
     def close(self, summary: dict) -> None:
         """Write ``run_end`` (the summary and the frame count), finish the file and give it its name."""

@@ -76,7 +76,7 @@ import cv2
 import numpy as np
 
 __all__ = ["SOFTWARE", "SequenceWriter", "EncodedFrame", "encode_frame", "encode_png", "encode_image", "decode_png",
-           "Sequence", "read_sequence", "sequence_info", "label_spans", "Frame", "read_frame", "JsonDecoderFactory", "IMAGE_KINDS", "PNG_PARAMS"]
+           "Sequence", "read_sequence", "open_sequence", "LazyFrames", "sequence_info", "label_spans", "Frame", "read_frame", "JsonDecoderFactory", "IMAGE_KINDS", "PNG_PARAMS"]
 
 try:
     SOFTWARE = f"bpf {version('bpf')}"
@@ -143,7 +143,18 @@ def encode_image(a: np.ndarray, image_format: str = "png", jpeg_quality: int = 9
 
 
 def decode_png(data: bytes, out: np.ndarray | None = None) -> np.ndarray:
-    """Decode PNG (or JPEG) bytes (colour comes back RGB); writes into ``out`` when given."""
+    """Decode PNG (or JPEG) bytes (colour comes back RGB); writes into ``out`` when given.
+
+    8-bit grey PNGs (silhouettes, edge maps) go through :func:`bpfsim.png.decode`,
+    about 2.5x faster than OpenCV and checked as strictly (CRCs, Adler-32, size);
+    everything else, and anything it turns down, through ``cv2.imdecode``.
+    """
+    if out is None or (out.dtype == np.uint8 and out.ndim == 2):
+        from bpfsim.png import decode
+
+        a = decode(data, out)
+        if a is not None:
+            return a
     a = cv2.imdecode(np.frombuffer(data, np.uint8), cv2.IMREAD_UNCHANGED)
     if a is None:
         raise ValueError("not a decodable PNG or JPEG")
@@ -515,8 +526,90 @@ def sequence_info(path) -> dict:
     }
 
 
+def _collect(path: Path, kinds) -> dict:
+    """Everything but the decoded pixels: metadata, ground truth, and per camera and ``kinds``
+    the encoded image of every frame (``pngs[(camera, kind)][frame]``, bytes).
+
+    One pass over the file's messages (about 30 ms for walk-s16's 3530); the images'
+    ``foxglove.CompressedImage`` wrappers are parsed here (microseconds each), so a
+    malformed one is reported before any frame is tracked.
+    """
+    from foxglove_schemas_protobuf.CompressedImage_pb2 import CompressedImage
+    from google.protobuf.message import DecodeError
+
+    from tracker.body import BodyModel
+    from tracker.camera import Camera
+
+    with _open_reader(path) as (reader, meta):
+        try:
+            for name in ("scene", "body_model", "cameras", "sequence"):
+                if name not in meta:
+                    raise ValueError(f"{path}: missing metadata record '{name}' (not a bpf sequence?)")
+            seq_meta = meta["sequence"]
+            F = int(seq_meta["frame_count"])
+            fps = float(seq_meta["fps"])
+            labels_meta = json.loads(seq_meta["labels"])
+            cameras = [Camera.from_dict(d) for d in json.loads(meta["cameras"]["json"])]
+            true_cameras = ([Camera.from_dict(d) for d in json.loads(meta["true_cameras"]["json"])]
+                            if "true_cameras" in meta else None)
+            body = BodyModel.from_dict(json.loads(meta["body_model"]["json"]))
+            scene = json.loads(meta["scene"]["json"])
+            C = len(cameras)
+
+            summary = reader.get_summary()
+            topics = {ch.topic for ch in summary.channels.values()} if summary else set()
+            want = [f"/cam{i}/{k}" for i in range(C) for k in kinds] + ["/gt/config", "/gt/joints", "/gt/activity"]
+            missing = [t for t in want if t not in topics]
+            if missing:
+                raise ValueError(f"{path}: missing channel(s) {', '.join(missing)}")
+
+            pngs = {(i, k): [None] * F for i in range(C) for k in kinds}
+            gt_config = np.full((F, 31), np.nan)
+            gt_joints = np.full((F, 15, 3), np.nan)
+            labels: list = [None] * F
+            seen = {t: 0 for t in want}
+            for _schema, channel, message in reader.iter_messages(topics=want):
+                fr = message.sequence
+                if not 0 <= fr < F:
+                    raise ValueError(f"{path}: {channel.topic}: frame {fr} outside 0..{F - 1}")
+                seen[channel.topic] += 1
+                topic = channel.topic
+                if topic.startswith("/gt/"):
+                    decoded = json.loads(message.data)
+                    if topic == "/gt/config":
+                        gt_config[fr] = decoded["x"]
+                    elif topic == "/gt/joints":
+                        gt_joints[fr] = decoded["joints"]
+                    else:
+                        labels[fr] = decoded["label"]
+                else:
+                    _, cam, kind = topic.split("/")
+                    try:
+                        data = CompressedImage.FromString(message.data).data
+                    except DecodeError as exc:
+                        raise ValueError(f"{path}: frame {fr} camera {cam[3:]}: {topic}: not a "
+                                         f"foxglove.CompressedImage message ({exc})") from None
+                    pngs[(int(cam[3:]), kind)][fr] = data
+        except (KeyError, TypeError, json.JSONDecodeError) as exc:
+            raise ValueError(f"{path}: malformed bpf sequence: {exc!r}") from None
+    short = {t: n for t, n in seen.items() if n != F}
+    if short:
+        t, n = next(iter(short.items()))
+        raise ValueError(f"{path}: channel {t} has {n} messages for {F} frames (truncated?)")
+    if labels != labels_meta:
+        raise ValueError(f"{path}: /gt/activity disagrees with the sequence metadata labels")
+    for a in (gt_config, gt_joints):
+        a.flags.writeable = False
+    return dict(path=path, cameras=cameras, body=body, fps=fps, labels=labels, gt_config=gt_config,
+                gt_joints=gt_joints, scene=scene, scene_toml=meta["scene"]["toml"],
+                software=seq_meta.get("software", ""), true_cameras=true_cameras, pngs=pngs)
+
+
 def read_sequence(path, load_images: bool = False, threads: int | None = None) -> Sequence:
-    """Load a sequence MCAP written by :class:`SequenceWriter`.
+    """Load a sequence MCAP written by :class:`SequenceWriter`, every frame decoded.
+
+    To track, :func:`open_sequence` is faster: it decodes only the frames used,
+    each when it is first needed, ahead in a background thread.
 
     Parameters
     ----------
@@ -536,66 +629,15 @@ def read_sequence(path, load_images: bool = False, threads: int | None = None) -
         No such file.
     ValueError
         Starting with the path: not an MCAP, truncated or corrupt, a missing
-        metadata record or channel, frames missing from a channel.
+        metadata record or channel, frames missing from a channel, an image
+        that does not decode (naming the frame and camera).
     """
-    from tracker.body import BodyModel
-    from tracker.camera import Camera
-
     path = Path(path)
-    with _open_reader(path, decode=True) as (reader, meta):
-        try:
-            for name in ("scene", "body_model", "cameras", "sequence"):
-                if name not in meta:
-                    raise ValueError(f"{path}: missing metadata record '{name}' (not a bpf sequence?)")
-            seq_meta = meta["sequence"]
-            F = int(seq_meta["frame_count"])
-            fps = float(seq_meta["fps"])
-            labels_meta = json.loads(seq_meta["labels"])
-            cameras = [Camera.from_dict(d) for d in json.loads(meta["cameras"]["json"])]
-            true_cameras = ([Camera.from_dict(d) for d in json.loads(meta["true_cameras"]["json"])]
-                            if "true_cameras" in meta else None)
-            body = BodyModel.from_dict(json.loads(meta["body_model"]["json"]))
-            scene = json.loads(meta["scene"]["json"])
-            C = len(cameras)
-            H, W = cameras[0].height, cameras[0].width
-
-            summary = reader.get_summary()
-            topics = {ch.topic for ch in summary.channels.values()} if summary else set()
-            kinds = ("image", "silhouette", "edges") if load_images else ("silhouette", "edges")
-            want = [f"/cam{i}/{k}" for i in range(C) for k in kinds] + ["/gt/config", "/gt/joints", "/gt/activity"]
-            missing = [t for t in want if t not in topics]
-            if missing:
-                raise ValueError(f"{path}: missing channel(s) {', '.join(missing)}")
-
-            pngs = {(i, k): [None] * F for i in range(C) for k in kinds}
-            gt_config = np.full((F, 31), np.nan)
-            gt_joints = np.full((F, 15, 3), np.nan)
-            labels: list = [None] * F
-            seen = {t: 0 for t in want}
-            for _schema, channel, message, decoded in reader.iter_decoded_messages(topics=want):
-                fr = message.sequence
-                if not 0 <= fr < F:
-                    raise ValueError(f"{path}: {channel.topic}: frame {fr} outside 0..{F - 1}")
-                seen[channel.topic] += 1
-                topic = channel.topic
-                if topic == "/gt/config":
-                    gt_config[fr] = decoded["x"]
-                elif topic == "/gt/joints":
-                    gt_joints[fr] = decoded["joints"]
-                elif topic == "/gt/activity":
-                    labels[fr] = decoded["label"]
-                else:
-                    _, cam, kind = topic.split("/")
-                    pngs[(int(cam[3:]), kind)][fr] = decoded.data
-        except (KeyError, TypeError, json.JSONDecodeError) as exc:
-            raise ValueError(f"{path}: malformed bpf sequence: {exc!r}") from None
-    short = {t: n for t, n in seen.items() if n != F}
-    if short:
-        t, n = next(iter(short.items()))
-        raise ValueError(f"{path}: channel {t} has {n} messages for {F} frames (truncated?)")
-    if labels != labels_meta:
-        raise ValueError(f"{path}: /gt/activity disagrees with the sequence metadata labels")
-
+    kinds = ("image", "silhouette", "edges") if load_images else ("silhouette", "edges")
+    got = _collect(path, kinds)
+    pngs = got.pop("pngs")
+    F, C = got["gt_config"].shape[0], len(got["cameras"])
+    H, W = got["cameras"][0].height, got["cameras"][0].width
     sil = np.empty((F, C, H, W), np.uint8)
     edges = np.empty((F, C, H, W), np.uint8)
     images = np.empty((F, C, H, W, 3), np.uint8) if load_images else None
@@ -612,12 +654,130 @@ def read_sequence(path, load_images: bool = False, threads: int | None = None) -
     with ThreadPoolExecutor(max_workers=threads or os.cpu_count() or 1) as pool:
         for _ in pool.map(work, jobs, chunksize=16):
             pass
-    for a in (gt_config, gt_joints, sil, edges) + ((images,) if load_images else ()):
+    for a in (sil, edges) + ((images,) if load_images else ()):
         a.flags.writeable = False
-    return Sequence(path=path, cameras=cameras, body=body, fps=fps, labels=labels, gt_config=gt_config,
-                    gt_joints=gt_joints, silhouettes=sil, edges=edges, images=images, scene=scene,
-                    scene_toml=meta["scene"]["toml"], software=seq_meta.get("software", ""),
-                    true_cameras=true_cameras)
+    return Sequence(silhouettes=sil, edges=edges, images=images, **got)
+
+
+#: frames a lazily read sequence (:func:`open_sequence`) decodes ahead of the one asked for
+PREFETCH = 3
+#: decoded frames it keeps after handing them out (a frame's silhouettes and edges are asked for apart)
+KEEP_DECODED = 2
+
+
+class LazyFrames:
+    """The silhouettes or edge maps of a sequence, each frame decoded when first asked for.
+
+    ``frames[t]`` is the ``(C, H, W)`` uint8 array of frame ``t`` (read-only), as
+    ``Sequence.silhouettes[t]`` of :func:`read_sequence`; ``len``, ``shape``,
+    ``dtype`` and ``ndim`` are those of the whole ``(F, C, H, W)`` array, and
+    ``np.asarray(frames)`` decodes every frame.  Asking for frame ``t`` queues
+    frames ``t+1 .. t+PREFETCH`` on a background thread (PNG decoding releases
+    the GIL), so a caller that walks the frames in order finds them decoded.
+    Both kinds of one sequence share one :class:`_FrameStore`.
+    """
+
+    def __init__(self, store: "_FrameStore", kind: str):
+        self._store, self._kind = store, kind
+        self.shape = (store.n_frames, store.n_cameras, store.height, store.width)
+        self.dtype = np.dtype(np.uint8)
+        self.ndim = 4
+
+    def __len__(self) -> int:
+        return self.shape[0]
+
+    def __getitem__(self, t):
+        if isinstance(t, (int, np.integer)) and not isinstance(t, bool):
+            F = self.shape[0]
+            t = int(t) + F if t < 0 else int(t)
+            if not 0 <= t < F:
+                raise IndexError(f"{self._store.path}: frame {t} outside 0..{F - 1}")
+            return self._store.frame(t)[self._kind]
+        return np.asarray(self)[t]
+
+    def __iter__(self):
+        return (self[t] for t in range(len(self)))
+
+    def __array__(self, dtype=None, copy=None):
+        a = np.stack([self[t] for t in range(len(self))]) if len(self) else np.empty(self.shape, np.uint8)
+        return a if dtype is None else a.astype(dtype)
+
+
+class _FrameStore:
+    """Encoded frames of a sequence and the ones decoded so far (see :class:`LazyFrames`)."""
+
+    def __init__(self, path: Path, pngs: dict, n_frames: int, n_cameras: int, height: int, width: int,
+                 prefetch: int = PREFETCH):
+        self.path, self.pngs = path, pngs
+        self.n_frames, self.n_cameras, self.height, self.width = n_frames, n_cameras, height, width
+        self.prefetch = max(0, int(prefetch))
+        self._jobs: dict = {}            # frame -> Future of {"silhouette": ..., "edges": ...}
+        self._done: dict = {}            # the last KEEP_DECODED frames handed out, oldest first
+        self._pool = None
+
+    def _decode(self, t: int) -> dict:
+        out = {}
+        for kind in ("silhouette", "edges"):
+            arr = np.empty((self.n_cameras, self.height, self.width), np.uint8)
+            for i in range(self.n_cameras):
+                try:
+                    decode_png(self.pngs[(i, kind)][t], arr[i])
+                except ValueError as exc:
+                    raise ValueError(f"{self.path}: frame {t} camera {i}: /cam{i}/{kind}: {exc}") from None
+            arr.flags.writeable = False
+            out[kind] = arr
+        return out
+
+    def frame(self, t: int) -> dict:
+        """Frame ``t`` decoded (from the background thread's work when it got there first)."""
+        if self.prefetch and self._pool is None:
+            import weakref
+            from concurrent.futures import ThreadPoolExecutor
+
+            self._pool = ThreadPoolExecutor(max_workers=1, thread_name_prefix="bpf-frames")
+            weakref.finalize(self, self._pool.shutdown, wait=False, cancel_futures=True)
+        done = self._done.get(t)
+        if done is not None:                                  # silhouettes[t], then edges[t]
+            return done
+        job = self._jobs.pop(t, None)
+        for old in [k for k in self._jobs if k < t]:          # walked past: no longer wanted
+            self._jobs.pop(old).cancel()
+        if self._pool is not None:
+            for k in range(t + 1, min(t + 1 + self.prefetch, self.n_frames)):
+                if k not in self._jobs:
+                    self._jobs[k] = self._pool.submit(self._decode, k)
+        done = self._decode(t) if job is None or job.cancelled() else job.result()
+        self._done[t] = done
+        while len(self._done) > KEEP_DECODED:
+            self._done.pop(next(iter(self._done)))
+        return done
+
+
+def open_sequence(path, prefetch: int = PREFETCH) -> Sequence:
+    """Open a sequence MCAP for tracking: metadata and ground truth read, frames decoded lazily.
+
+    The same :class:`Sequence` as :func:`read_sequence`, but ``silhouettes`` and
+    ``edges`` are :class:`LazyFrames`: frame ``t`` is decoded when first asked
+    for (about 3 ms for 8 PNGs of 656 x 490), and the next ``prefetch`` frames
+    meanwhile on a background thread, so tracking 11 frames of a long sequence
+    decodes 11 frames, not all of them, and on two cores decoding overlaps with
+    filtering.  Opening walk-s16 (235 frames, 4 cameras) takes about 0.05 s
+    instead of 5 s.  ``images`` is None.
+
+    Raises
+    ------
+    FileNotFoundError, ValueError
+        As :func:`read_sequence`, when opening; a frame whose image does not
+        decode raises the same ``ValueError`` (file, frame, camera) when that
+        frame is asked for.
+    """
+    path = Path(path)
+    got = _collect(path, ("silhouette", "edges"))
+    cams = got["cameras"]
+    store = _FrameStore(path, got.pop("pngs"), got["gt_config"].shape[0], len(cams), cams[0].height,
+                        cams[0].width, prefetch)
+    return Sequence(silhouettes=LazyFrames(store, "silhouette"), edges=LazyFrames(store, "edges"), images=None,
+                    **got)
 
 
 @dataclass(frozen=True, eq=False)

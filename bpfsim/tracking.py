@@ -353,6 +353,10 @@ def track_sequence(sequence, config: RunConfig, P: np.ndarray | None = None,
                    on_frame=None, stop: int | None = None) -> RunResult:
     """Track ``sequence`` (a :class:`bpfsim.seqio.Sequence`) with ``config``.
 
+    Frames are read in order, one at a time (``sequence.silhouettes[t]``), so a
+    sequence from :func:`bpfsim.seqio.open_sequence` decodes each frame only
+    when it is tracked, the next ones ahead on a background thread.
+
     Parameters
     ----------
     P : (31, 31) ndarray, optional
@@ -361,7 +365,9 @@ def track_sequence(sequence, config: RunConfig, P: np.ndarray | None = None,
     on_frame : callable, optional
         ``on_frame(t, record)`` after every frame (including the start, t = 0),
         with ``record`` a dict of that frame's results (see :class:`RunResult`
-        for the keys); the run-log writer streams these to disk.
+        for the keys; also ``segments``, the estimate's cone ``(start, end)``
+        points (10, 3) m, for the run file's 3-D scene); the run-log writer
+        streams these to disk.
     stop : int, optional
         Track only frames ``0..stop-1``.
     """
@@ -443,8 +449,9 @@ def track_sequence(sequence, config: RunConfig, P: np.ndarray | None = None,
                 good, good_t = (good + [est])[-n_coast:], t
             rec["health"] = h.to_dict()
             health.append(rec["health"])
-        joints = B.joint_centres(model, est)[0]
-        rec["estimate"], rec["joints"] = est, joints
+        pose = B.forward(model, est)                 # joints for the error, segments for the run file's scene
+        joints = pose.joints[0]
+        rec["estimate"], rec["joints"], rec["segments"] = est, joints, (pose.start[0], pose.end[0])
         rec["error_mm"] = float(np.linalg.norm(joints - sequence.gt_joints[t], axis=-1).mean() * 1000.0)
         recent = cols["share"][-(n_smooth - 1):] if n_smooth > 1 else []
         rec["share_smooth"] = np.mean(recent + [rec["share"]], axis=0)

@@ -60,9 +60,14 @@ STATES = ("ok", "absent", "suspect", "lost", "reappeared")
 
 
 def foreground_counts(evidence: Evidence) -> np.ndarray:
-    """Foreground pixels (silhouette >= 0.5) per camera, (C,) int."""
+    """Foreground pixels (silhouette >= 0.5) per camera, (C,) int.
+
+    One ``count_nonzero`` per camera: NumPy's ``count_nonzero`` along an axis
+    goes through a slow generic reduction (0.46 ms for 4 cameras at 656 x 490;
+    this way 0.08 ms).
+    """
     C = evidence.shape[0]
-    return np.count_nonzero(evidence.sil.reshape(C, -1) >= 128, axis=1)
+    return np.array([np.count_nonzero(cam >= 128) for cam in evidence.sil.reshape(C, -1)], dtype=np.int64)
 
 
 def outside_share(model: B.BodyModel, x: np.ndarray, evidence: Evidence) -> float:
@@ -168,14 +173,22 @@ class HealthMonitor:
         self.suspect_run = 0
         self.rest = 0
         self.absent_run = 0
+        self._last = None                # (evidence, its foreground counts): the frame last counted
+
+    def _counts(self, evidence: Evidence) -> np.ndarray:
+        """:func:`foreground_counts` of ``evidence``, counted once per frame (:meth:`presence` and
+        :meth:`update` of a frame ask for the same evidence)."""
+        if self._last is None or self._last[0] is not evidence:
+            self._last = (evidence, foreground_counts(evidence).astype(float))
+        return self._last[1]
 
     def start(self, evidence: Evidence) -> None:
         """Take the foreground levels from the frame the track starts on."""
-        self.fg_level = np.maximum(foreground_counts(evidence).astype(float), 1.0)
+        self.fg_level = np.maximum(self._counts(evidence), 1.0)
 
     def presence(self, evidence: Evidence) -> tuple[bool, float]:
         """(person present, median foreground share of its level) for this frame."""
-        counts = foreground_counts(evidence).astype(float)
+        counts = self._counts(evidence)
         if self.fg_level is None:
             self.fg_level = np.maximum(counts, 1.0)
         share = float(np.median(counts / self.fg_level))
@@ -216,7 +229,7 @@ class HealthMonitor:
         else:
             state = "ok"
             a = self.rate
-            counts = np.maximum(foreground_counts(evidence).astype(float), 1.0)
+            counts = np.maximum(self._counts(evidence), 1.0)
             self.fg_level = (1 - a) * self.fg_level + a * counts
             if math.isfinite(loglik):
                 if not math.isfinite(level):

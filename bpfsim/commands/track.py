@@ -61,15 +61,17 @@ def run_tracking(sequence_path: Path, output: Path, method: str = "apf", models:
                  subject_mean: str = "auto", init: str = "gt", recover: bool = False) -> dict:
     """Load -> track -> write; returns the run summary.
 
-    ``sequence`` reuses a loaded sequence; ``config`` (a RunConfig) replaces
-    the individual settings.
+    ``sequence`` reuses a loaded sequence (:func:`bpfsim.seqio.read_sequence` or
+    :func:`~bpfsim.seqio.open_sequence`; by default the file is opened with
+    ``open_sequence``, which decodes only the frames tracked); ``config`` (a
+    RunConfig) replaces the individual settings.
     """
     import numpy as np
 
     from bpfsim.plugin import MODEL_NAME, is_plugin, load_factory
     from bpfsim.progress import progress
     from bpfsim.runlog import RunWriter
-    from bpfsim.seqio import read_sequence
+    from bpfsim.seqio import open_sequence
     from bpfsim.tracking import RunConfig, track_sequence
     from tracker.weighting import DEFAULT_TERMS
 
@@ -86,7 +88,8 @@ def run_tracking(sequence_path: Path, output: Path, method: str = "apf", models:
 
     if frames is not None and frames < 1:
         raise InputError(f"--frames must be >= 1, got {frames}")
-    seq = sequence if sequence is not None else read_sequence(sequence_path)
+    # frames decoded as they are tracked, ahead on a background thread (not all of them first)
+    seq = sequence if sequence is not None else open_sequence(sequence_path)
     if seq.gt_config.shape[0] < 1:
         raise InputError(f"{sequence_path}: the sequence has no frames to track")
     n = seq.gt_config.shape[0] if frames is None else min(frames, seq.gt_config.shape[0])
