@@ -383,3 +383,200 @@ def within_limits(x: np.ndarray) -> np.ndarray:
     a = (x + np.pi) % (2 * np.pi) - np.pi
     a[:, :3] = x[:, :3]
     return np.all((a >= LIMITS[:, 0]) & (a <= LIMITS[:, 1]), axis=1)
+
+
+# --- compiled per-configuration versions (for the fused weighting kernel) ----------
+# tracker.weighting fuses forward kinematics, the joint limits and the intersection test
+# with the error terms in one numba kernel over all particles (one particle per loop
+# iteration, split across threads).  The functions below are that kernel's per-particle
+# parts; they do the arithmetic of ``forward``, ``within_limits`` and ``intersecting``
+# above in the same order, on scalars, with rotation matrices as 9-tuples (row-major)
+# so that nothing is allocated per particle.  ``forward``/``intersecting``/``within_limits``
+# stay the NumPy reference; tests check that the compiled path agrees with them.
+
+try:
+    import numba as _nb
+except ImportError:  # pragma: no cover - numba is a declared dependency
+    _nb = None
+
+import weakref as _weakref
+
+_KERNEL_ARRAYS = _weakref.WeakKeyDictionary()
+
+
+def kernel_arrays(model: BodyModel) -> tuple:
+    """The model as the compiled kernels take it (computed once per model and kept).
+
+    Returns ``(rest (10, 3), clavicle (2, 3), hip (2, 3), hinge_kx (4, 3, 3),
+    hinge_kk (4, 3, 3), radii (10, 2), limits_lo (31,), limits_hi (31,),
+    pairs (P, 2) int64)``: ``hinge_kx`` is the cross-product matrix of each unit hinge
+    axis and ``hinge_kk = kx @ kx`` (the Rodrigues terms of :func:`rot_axis`), ``pairs``
+    is :data:`NON_ADJACENT`.
+    """
+    got = _KERNEL_ARRAYS.get(model)
+    if got is None:
+        kx = np.zeros((4, 3, 3))
+        for h in range(4):
+            k = model.hinge[h] / np.linalg.norm(model.hinge[h])
+            kx[h] = [[0.0, -k[2], k[1]], [k[2], 0.0, -k[0]], [-k[1], k[0], 0.0]]
+        kk = kx @ kx
+        got = (np.ascontiguousarray(model.rest), np.ascontiguousarray(model.clavicle),
+               np.ascontiguousarray(model.hip), kx, np.ascontiguousarray(kk),
+               np.ascontiguousarray(model.radii), np.ascontiguousarray(LIMITS[:, 0]),
+               np.ascontiguousarray(LIMITS[:, 1]), np.ascontiguousarray(NON_ADJACENT, dtype=np.int64))
+        _KERNEL_ARRAYS[model] = got
+    return got
+
+
+def _rx(a):
+    c, s = np.cos(a), np.sin(a)
+    return (1.0, 0.0, 0.0, 0.0, c, -s, 0.0, s, c)
+
+
+def _ry(a):
+    c, s = np.cos(a), np.sin(a)
+    return (c, 0.0, s, 0.0, 1.0, 0.0, -s, 0.0, c)
+
+
+def _rz(a):
+    c, s = np.cos(a), np.sin(a)
+    return (c, -s, 0.0, s, c, 0.0, 0.0, 0.0, 1.0)
+
+
+def _mm(A, B):
+    """3 x 3 product of row-major 9-tuples."""
+    return (A[0] * B[0] + A[1] * B[3] + A[2] * B[6], A[0] * B[1] + A[1] * B[4] + A[2] * B[7],
+            A[0] * B[2] + A[1] * B[5] + A[2] * B[8],
+            A[3] * B[0] + A[4] * B[3] + A[5] * B[6], A[3] * B[1] + A[4] * B[4] + A[5] * B[7],
+            A[3] * B[2] + A[4] * B[5] + A[5] * B[8],
+            A[6] * B[0] + A[7] * B[3] + A[8] * B[6], A[6] * B[1] + A[7] * B[4] + A[8] * B[7],
+            A[6] * B[2] + A[7] * B[5] + A[8] * B[8])
+
+
+def _hinge(kx, kk, h, a):
+    """Rodrigues rotation about hinge h by a rad (as rot_axis: I + sin a kx + (1 - cos a) kx kx)."""
+    s, c1 = np.sin(a), 1.0 - np.cos(a)
+    return (1.0 + s * kx[h, 0, 0] + c1 * kk[h, 0, 0], 0.0 + s * kx[h, 0, 1] + c1 * kk[h, 0, 1],
+            0.0 + s * kx[h, 0, 2] + c1 * kk[h, 0, 2],
+            0.0 + s * kx[h, 1, 0] + c1 * kk[h, 1, 0], 1.0 + s * kx[h, 1, 1] + c1 * kk[h, 1, 1],
+            0.0 + s * kx[h, 1, 2] + c1 * kk[h, 1, 2],
+            0.0 + s * kx[h, 2, 0] + c1 * kk[h, 2, 0], 0.0 + s * kx[h, 2, 1] + c1 * kk[h, 2, 1],
+            1.0 + s * kx[h, 2, 2] + c1 * kk[h, 2, 2])
+
+
+def _put(out, g, p, F, v):
+    """out[g] = p + F @ v; returns the new point as a 3-tuple."""
+    x = p[0] + (F[0] * v[0] + F[1] * v[1] + F[2] * v[2])
+    y = p[1] + (F[3] * v[0] + F[4] * v[1] + F[5] * v[2])
+    z = p[2] + (F[6] * v[0] + F[7] * v[1] + F[8] * v[2])
+    out[g, 0] = x
+    out[g, 1] = y
+    out[g, 2] = z
+    return (x, y, z)
+
+
+def _forward_one_impl(x, rest, clav, hip, kx, kk, start, end):
+    """Forward kinematics of one configuration x (31,) into start, end (10, 3), m (as forward)."""
+    pelvis = (x[0], x[1], x[2])
+    F_T = _mm(_mm(_rz(x[3]), _ry(x[4])), _rx(x[5]))
+    start[0, 0], start[0, 1], start[0, 2] = pelvis
+    thorax = _put(end, 0, pelvis, F_T, rest[0])
+    start[1, 0], start[1, 1], start[1, 2] = thorax
+    F_H = _mm(F_T, _mm(_mm(_ry(x[6]), _rx(x[7])), _rz(x[8])))
+    _put(end, 1, thorax, F_H, rest[1])
+    for side in range(2):
+        o = 9 + 6 * side
+        g = 2 + 2 * side
+        F_C = _mm(F_T, _mm(_rz(x[o]), _rx(x[o + 1])))
+        shoulder = _put(start, g, thorax, F_C, clav[side])
+        F_UA = _mm(F_C, _mm(_mm(_ry(x[o + 2]), _rx(x[o + 3])), _rz(x[o + 4])))
+        elbow = _put(end, g, shoulder, F_UA, rest[g])
+        start[g + 1, 0], start[g + 1, 1], start[g + 1, 2] = elbow
+        F_FA = _mm(F_UA, _hinge(kx, kk, side, x[o + 5]))
+        _put(end, g + 1, elbow, F_FA, rest[g + 1])
+    F_P = _mm(F_T, _mm(_rz(x[21]), _rx(x[22])))
+    for side in range(2):
+        o = 23 + 4 * side
+        g = 6 + 2 * side
+        hp = _put(start, g, pelvis, F_P, hip[side])
+        F_TH = _mm(F_P, _mm(_mm(_ry(x[o]), _rx(x[o + 1])), _rz(x[o + 2])))
+        knee = _put(end, g, hp, F_TH, rest[g])
+        start[g + 1, 0], start[g + 1, 1], start[g + 1, 2] = knee
+        F_SH = _mm(F_TH, _hinge(kx, kk, 2 + side, x[o + 3]))
+        _put(end, g + 1, knee, F_SH, rest[g + 1])
+
+
+def _within_limits_one_impl(x, lo, hi):
+    """Every angle of x (31,) inside [lo, hi] after wrapping to (-pi, pi] (as within_limits)."""
+    for i in range(x.shape[0]):
+        a = x[i]
+        if i >= 3:
+            a = (a + np.pi) % (2 * np.pi) - np.pi
+        if not (a >= lo[i] and a <= hi[i]):
+            return False
+    return True
+
+
+def _intersecting_one_impl(start, end, radii, pairs, shrink):
+    """Whether any non-adjacent pair of cones overlaps (as intersecting, for one pose)."""
+    for k in range(pairs.shape[0]):
+        i, j = pairs[k, 0], pairs[k, 1]
+        d1x, d1y, d1z = end[i, 0] - start[i, 0], end[i, 1] - start[i, 1], end[i, 2] - start[i, 2]
+        d2x, d2y, d2z = end[j, 0] - start[j, 0], end[j, 1] - start[j, 1], end[j, 2] - start[j, 2]
+        rx, ry, rz = start[i, 0] - start[j, 0], start[i, 1] - start[j, 1], start[i, 2] - start[j, 2]
+        a = d1x * d1x + d1y * d1y + d1z * d1z
+        e = d2x * d2x + d2y * d2y + d2z * d2z
+        f = d2x * rx + d2y * ry + d2z * rz
+        c = d1x * rx + d1y * ry + d1z * rz
+        b = d1x * d2x + d1y * d2y + d1z * d2z
+        denom = a * e - b * b
+        s = 0.0
+        if denom > 1e-12:
+            s = min(max((b * f - c * e) / denom, 0.0), 1.0)
+        t = (b * s + f) / e
+        tc = min(max(t, 0.0), 1.0)
+        if t != tc:
+            s = min(max((b * tc - c) / a, 0.0), 1.0)
+        qx = (start[i, 0] + d1x * s) - (start[j, 0] + d2x * tc)
+        qy = (start[i, 1] + d1y * s) - (start[j, 1] + d2y * tc)
+        qz = (start[i, 2] + d1z * s) - (start[j, 2] + d2z * tc)
+        ri = radii[i, 0] + (radii[i, 1] - radii[i, 0]) * s
+        rj = radii[j, 0] + (radii[j, 1] - radii[j, 0]) * tc
+        if (qx * qx + qy * qy + qz * qz) ** 0.5 < shrink * (ri + rj):
+            return True
+    return False
+
+
+def _forward_points_impl(x, rest, clav, hip, kx, kk, radii, lo, hi, pairs, shrink, start, end, ok):
+    for n in _prange(x.shape[0]):
+        _forward_one(x[n], rest, clav, hip, kx, kk, start[n], end[n])
+        ok[n] = _within_limits_one(x[n], lo, hi) and not _intersecting_one(start[n], end[n], radii, pairs, shrink)
+
+
+if _nb is not None:
+    _prange = _nb.prange
+    _jit_inline = _nb.njit(cache=True, inline="always")
+    for _f in (_rx, _ry, _rz, _mm, _hinge, _put):
+        globals()[_f.__name__] = _jit_inline(_f)
+    _forward_one = _nb.njit(cache=True)(_forward_one_impl)
+    _within_limits_one = _nb.njit(cache=True)(_within_limits_one_impl)
+    _intersecting_one = _nb.njit(cache=True)(_intersecting_one_impl)
+    _forward_points_kernel = _nb.njit(parallel=True, cache=True)(_forward_points_impl)
+else:  # pragma: no cover
+    _prange = range
+    _forward_one, _within_limits_one, _intersecting_one = _forward_one_impl, _within_limits_one_impl, _intersecting_one_impl
+    _forward_points_kernel = _forward_points_impl
+
+
+def forward_points(model: BodyModel, x: np.ndarray, shrink: float = 0.8):
+    """Compiled forward kinematics with the possibility test: ``(start, end, possible)``.
+
+    ``start, end`` (N, 10, 3) m are :attr:`Pose.start` and :attr:`Pose.end` of
+    :func:`forward` (to round-off); ``possible`` (N,) bool is
+    ``within_limits(x) & ~intersecting(model, x, shrink=shrink)``.
+    """
+    x = np.ascontiguousarray(_as_batch(x))
+    N = x.shape[0]
+    start, end, ok = np.empty((N, 10, 3)), np.empty((N, 10, 3)), np.empty(N, np.bool_)
+    _forward_points_kernel(x, *kernel_arrays(model)[:6], *kernel_arrays(model)[6:], float(shrink), start, end, ok)
+    return start, end, ok

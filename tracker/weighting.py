@@ -78,7 +78,7 @@ from tracker import body as B
 from tracker.camera import Camera
 
 __all__ = ["Evidence", "SamplePattern", "log_weights", "errors", "errors_numpy", "coverage_errors",
-           "coverage_errors_numpy", "TERMS", "DEFAULT_TERMS", "FOREGROUND_STEP", "OUT_OF_VIEW_COST"]
+           "coverage_errors_numpy", "log_weights_numpy", "SHRINK", "TERMS", "DEFAULT_TERMS", "FOREGROUND_STEP", "OUT_OF_VIEW_COST"]
 
 
 @dataclass(frozen=True)
@@ -99,6 +99,20 @@ class SamplePattern:
     sil_s: np.ndarray
     sil_u: np.ndarray
 
+    def __post_init__(self):
+        for key in ("edge_s", "sil_s", "sil_u"):
+            object.__setattr__(self, key, np.ascontiguousarray(getattr(self, key), dtype=float))
+        ke = self.edge_s.size
+        s = np.concatenate([np.repeat(self.edge_s, 2), np.repeat(self.sil_s, self.sil_u.size)])
+        u = np.concatenate([np.tile([1.0, -1.0], ke), np.tile(self.sil_u, self.sil_s.size)])
+        object.__setattr__(self, "s", s)
+        object.__setattr__(self, "u", u)
+        object.__setattr__(self, "n_edge", 2 * ke)
+
+    # s, u : (M,) ndarray -- every sample of one cone as (fraction along the axis, offset
+    #     across in radii), the n_edge = 2 Ke edge samples first (+1 then -1 side per
+    #     fraction), then the silhouette grid row by row: the order the kernels sum in
+
     @classmethod
     def default(cls, n_edge: int = 10, n_rows: int = 6, n_across: int = 3) -> "SamplePattern":
         """Evenly spaced samples; ~900 edge and ~700 silhouette samples per particle over 4 cameras."""
@@ -106,6 +120,9 @@ class SamplePattern:
         sil_s = (np.arange(n_rows) + 0.5) / n_rows
         sil_u = np.linspace(-1.0, 1.0, n_across + 2)[1:-1]
         return cls(edge_s, sil_s, sil_u)
+
+
+_DEFAULT_PATTERN = SamplePattern.default()
 
 
 #: error terms the weighting function can sum (see the module docs)
@@ -123,6 +140,9 @@ COST_LUT = ((1.0 - np.arange(256) / 255.0) ** 2).astype(np.float64)
 #: the lens fold): the largest cost, that of background with no edge -- the camera cannot
 #: confirm that part of the body, so it counts against the pose
 OUT_OF_VIEW_COST = 1.0
+
+#: capsule radius factor of the intersection test (:func:`tracker.body.intersecting`)
+SHRINK = 0.8
 
 
 def _to_u8(a: np.ndarray) -> np.ndarray:
@@ -282,15 +302,14 @@ def errors(model: B.BodyModel, x: np.ndarray, evidence: Evidence,
     """
     if _kernel is None:
         return errors_numpy(model, x, evidence, pattern, pose)
-    pattern = pattern or SamplePattern.default()
+    pattern = pattern or _DEFAULT_PATTERN
     pose = pose or B.forward(model, x)
     N = pose.start.shape[0]
     C, H, W = evidence.shape
     out_edge, out_sil = np.empty((N, C)), np.empty((N, C))
     _kernel(np.ascontiguousarray(pose.start), np.ascontiguousarray(pose.end), model.radii,
             evidence.centres, evidence.R, evidence.t, evidence.K, evidence.dist, evidence.max_r2,
-            pattern.edge_s, pattern.sil_s, pattern.sil_u,
-            evidence.edge, evidence.sil, COST_LUT, H, W, out_edge, out_sil)
+            pattern.s, pattern.u, pattern.n_edge, evidence.edge, evidence.sil, COST_LUT, H, W, out_edge, out_sil)
     return out_edge, out_sil
 
 
@@ -304,22 +323,48 @@ def log_weights(model: B.BodyModel, x: np.ndarray, evidence: Evidence,
     paper's edge and silhouette terms by default; add ``"coverage"`` for the
     bidirectional silhouette likelihood; leaving one out is for ablations and
     for showing that regression checks bite.
+
+    One compiled kernel does forward kinematics, the joint limits, the
+    intersection test and the edge and silhouette terms over all particles
+    (split across numba's threads; the result does not depend on their
+    number); :func:`log_weights_numpy` is the NumPy reference.
     """
     terms = check_terms(terms)
-    x = np.asarray(x, dtype=float)
-    if x.ndim == 1:
-        x = x[None]
+    if _loglik_kernel is None:  # pragma: no cover
+        return log_weights_numpy(model, x, evidence, pattern, terms)
+    x = np.ascontiguousarray(B._as_batch(x))
+    pattern = pattern or _DEFAULT_PATTERN
+    N = x.shape[0]
+    C, H, W = evidence.shape
+    start, end = np.empty((N, 10, 3)), np.empty((N, 10, 3))
+    possible, ll = np.empty(N, np.bool_), np.empty(N)
+    edge, sil = np.empty((N, C)), np.empty((N, C))
+    _loglik_kernel(x, *B.kernel_arrays(model), SHRINK,
+                   evidence.centres, evidence.R, evidence.t, evidence.K, evidence.dist, evidence.max_r2,
+                   pattern.s, pattern.u, pattern.n_edge, evidence.edge, evidence.sil, COST_LUT, H, W,
+                   "edge" in terms, "silhouette" in terms, start, end, possible, edge, sil, ll)
+    if "coverage" in terms:
+        pose = B.Pose(joints=None, start=start, end=end, frames=None)
+        ll = np.where(possible, ll - coverage_errors(model, x, evidence, pose).sum(axis=1), -np.inf)
+    return ll
+
+
+def log_weights_numpy(model: B.BodyModel, x: np.ndarray, evidence: Evidence,
+                      pattern: SamplePattern | None = None, terms: tuple = DEFAULT_TERMS) -> np.ndarray:
+    """NumPy reference of :func:`log_weights` (same results to round-off, slower)."""
+    terms = check_terms(terms)
+    x = B._as_batch(x)
     pose = B.forward(model, x)
     ll = np.zeros(x.shape[0])
     if "edge" in terms or "silhouette" in terms:
-        edge, sil = errors(model, x, evidence, pattern, pose)
+        edge, sil = errors_numpy(model, x, evidence, pattern, pose)
         if "edge" in terms:
             ll -= edge.sum(axis=1)
         if "silhouette" in terms:
             ll -= sil.sum(axis=1)
     if "coverage" in terms:
-        ll -= coverage_errors(model, x, evidence, pose).sum(axis=1)
-    bad = B.intersecting(model, pose=pose) | ~B.within_limits(x)
+        ll -= coverage_errors_numpy(model, x, evidence, pose).sum(axis=1)
+    bad = B.intersecting(model, pose=pose, shrink=SHRINK) | ~B.within_limits(x)
     return np.where(bad, -np.inf, ll)
 
 
@@ -394,16 +439,34 @@ def coverage_errors(model: B.BodyModel, x: np.ndarray, evidence: Evidence,
     return out
 
 
-# --- compiled kernel -------------------------------------------------------
-# The NumPy path above builds (C, N, 10, K, 3) temporaries; the kernel below
-# does the same arithmetic point by point without them (about 6x faster at
-# 40 particles x 4 cameras).  ``errors`` and ``errors_numpy`` must agree; a
-# test checks they do.
+# --- compiled kernels ------------------------------------------------------
+# The NumPy path above builds (C, N, 10, K, 3) temporaries; the kernels below do the
+# same arithmetic point by point, one particle per iteration of a ``prange`` loop (so
+# particles are split across numba's threads, and the result of a particle never
+# depends on how many threads there are).  ``errors`` and ``errors_numpy`` must agree;
+# a test checks they do.
+#
+# Where the time goes, and what is projected.  A cone's sample points are
+# ``a + s d + u r(s) e`` (axis start a, axis d, contour direction e, radius r(s) =
+# r0 + s (r1 - r0)), and the world -> camera map ``X -> R X + t`` is affine, so a
+# sample's camera coordinates are ``A + s D + u r(s) E`` with ``A = R a + t``,
+# ``D = R d``, ``E = R e`` computed once per cone and camera: the sample points are
+# interpolated exactly in camera coordinates, and each one costs only the
+# perspective divide, the lens-distortion polynomial and one lookup.  (Projecting
+# the outline's corners and interpolating in the distorted image, as PARSEC
+# bodytrack does, would be an approximation: these lenses have k1 = -0.15.)
+#
+# ``log_weights`` with the default terms runs one fused kernel, ``_loglik_kernel``:
+# per particle the joint limits, forward kinematics and the intersection test
+# (:mod:`tracker.body`'s compiled per-configuration functions), and, only for a
+# possible pose, both error terms; an impossible pose costs no image lookups.
 
 try:
     import numba as _nb
 except ImportError:  # pragma: no cover - numba is a declared dependency
     _nb = None
+
+from tracker.body import _forward_one, _intersecting_one, _within_limits_one  # noqa: E402 (compiled parts)
 
 
 def _axis_and_contour_dir_impl(start, end, centres, n, g, c):
@@ -424,68 +487,115 @@ def _axis_and_contour_dir_impl(start, end, centres, n, g, c):
     return ax, ay, az, ex / en, ey / en, ez / en
 
 
-def _kernel_impl(start, end, radii, centres, R, t, K, dist, max_r2, edge_s, sil_s, sil_u,
+def _particle_errors_impl(start, end, n, radii, centres, R, t, K, dist, max_r2, sample_s, sample_u, n_edge,
+                          edge_map, sil_map, lut, H, W, out_edge, out_sil):
+    """Edge and silhouette error of particle n (cones start[n], end[n]) in every camera:
+    into out_edge[n, c], out_sil[n, c]; returns their sums over the cameras (in camera order).
+
+    ``sample_s, sample_u`` (M,) are the fraction along the axis and the offset across
+    (in radii) of each sample of a cone, its ``n_edge`` edge samples first
+    (:attr:`SamplePattern.s`)."""
+    S = start.shape[1]
+    C = R.shape[0]
+    M = sample_s.shape[0]
+    ne = S * n_edge
+    ns = S * (M - n_edge)
+    pix = np.empty(M, np.int64)
+    e_tot = 0.0
+    s_tot = 0.0
+    for c in range(C):
+        k1, k2, p1, p2, k3 = dist[c, 0], dist[c, 1], dist[c, 2], dist[c, 3], dist[c, 4]
+        fx, skew, cx, fy, cy = K[c, 0, 0], K[c, 0, 1], K[c, 0, 2], K[c, 1, 1], K[c, 1, 2]
+        mr2 = max_r2[c]
+        base = c * H * W
+        e_sum = 0.0
+        s_sum = 0.0
+        for g in range(S):
+            ax, ay, az, ex, ey, ez = _axis_and_contour_dir(start, end, centres, n, g, c)
+            px, py, pz = start[n, g, 0], start[n, g, 1], start[n, g, 2]
+            # the cone's start, axis and contour direction in camera coordinates
+            Ax = R[c, 0, 0] * px + R[c, 0, 1] * py + R[c, 0, 2] * pz + t[c, 0]
+            Ay = R[c, 1, 0] * px + R[c, 1, 1] * py + R[c, 1, 2] * pz + t[c, 1]
+            Az = R[c, 2, 0] * px + R[c, 2, 1] * py + R[c, 2, 2] * pz + t[c, 2]
+            Dx = R[c, 0, 0] * ax + R[c, 0, 1] * ay + R[c, 0, 2] * az
+            Dy = R[c, 1, 0] * ax + R[c, 1, 1] * ay + R[c, 1, 2] * az
+            Dz = R[c, 2, 0] * ax + R[c, 2, 1] * ay + R[c, 2, 2] * az
+            Ex = R[c, 0, 0] * ex + R[c, 0, 1] * ey + R[c, 0, 2] * ez
+            Ey = R[c, 1, 0] * ex + R[c, 1, 1] * ey + R[c, 1, 2] * ez
+            Ez = R[c, 2, 0] * ex + R[c, 2, 1] * ey + R[c, 2, 2] * ez
+            r0 = radii[g, 0]
+            dr = radii[g, 1] - r0
+            # every sample's nearest pixel (flat map index), or -1 out of view: written
+            # without branches so that the compiler runs it on several samples at once
+            for k in range(M):
+                s = sample_s[k]
+                w = sample_u[k] * (r0 + dr * s)
+                xc = (Ax + Dx * s) + Ex * w
+                yc = (Ay + Dy * s) + Ey * w
+                zc = (Az + Dz * s) + Ez * w
+                front = zc > 1e-6                  # in front of the camera
+                zs = zc if front else 1.0
+                x = xc / zs
+                y = yc / zs
+                r2 = x * x + y * y
+                radial = 1.0 + r2 * (k1 + r2 * (k2 + r2 * k3))
+                xd = x * radial + 2.0 * p1 * x * y + p2 * (r2 + 2.0 * x * x)
+                yd = y * radial + p1 * (r2 + 2.0 * y * y) + 2.0 * p2 * x * y
+                u = np.rint(fx * xd + skew * yd + cx)
+                v = np.rint(fy * yd + cy)
+                ok = front & (r2 <= mr2) & (u >= 0.0) & (u < W) & (v >= 0.0) & (v < H)
+                u = u if ok else 0.0
+                v = v if ok else 0.0
+                i = base + int(v) * W + int(u)
+                pix[k] = i if ok else -1
+            # a sample out of view costs OUT_OF_VIEW_COST
+            for k in range(n_edge):
+                i = pix[k]
+                e_sum += lut[edge_map[i]] if i >= 0 else OUT_OF_VIEW_COST
+            for k in range(n_edge, M):
+                i = pix[k]
+                s_sum += lut[sil_map[i]] if i >= 0 else OUT_OF_VIEW_COST
+        e = e_sum / ne if ne > 0 else 0.0
+        s = s_sum / ns if ns > 0 else 0.0
+        out_edge[n, c] = e
+        out_sil[n, c] = s
+        e_tot += e
+        s_tot += s
+    return e_tot, s_tot
+
+
+def _kernel_impl(start, end, radii, centres, R, t, K, dist, max_r2, sample_s, sample_u, n_edge,
                  edge_map, sil_map, lut, H, W, out_edge, out_sil):
-    N, S = start.shape[0], start.shape[1]
+    for n in _prange(start.shape[0]):
+        _particle_errors(start, end, n, radii, centres, R, t, K, dist, max_r2, sample_s, sample_u, n_edge,
+                         edge_map, sil_map, lut, H, W, out_edge, out_sil)
+
+
+def _loglik_impl(x, rest, clav, hip, kx, kk, radii, lo, hi, pairs, shrink,
+                 centres, R, t, K, dist, max_r2, sample_s, sample_u, n_edge, edge_map, sil_map, lut, H, W,
+                 use_edge, use_sil, start, end, possible, out_edge, out_sil, out_ll):
+    """The fused weighting kernel: x (N, 31) -> out_ll (N,), start/end (N, 10, 3), possible (N,)."""
+    N = x.shape[0]
     C = R.shape[0]
     for n in _prange(N):
-        for c in range(C):
-            e_sum = 0.0
-            e_cnt = 0
-            s_sum = 0.0
-            s_cnt = 0
-            for g in range(S):
-                ax, ay, az, ex, ey, ez = _axis_and_contour_dir(start, end, centres, n, g, c)
-                r0 = radii[g, 0]
-                dr = radii[g, 1] - r0
-                for kind in range(2):
-                    ns = edge_s.shape[0] if kind == 0 else sil_s.shape[0]
-                    nu = 2 if kind == 0 else sil_u.shape[0]
-                    for i in range(ns):
-                        s = edge_s[i] if kind == 0 else sil_s[i]
-                        px0 = start[n, g, 0] + ax * s
-                        py0 = start[n, g, 1] + ay * s
-                        pz0 = start[n, g, 2] + az * s
-                        rad = r0 + dr * s
-                        for j in range(nu):
-                            if kind == 0:
-                                u = 1.0 if j == 0 else -1.0
-                            else:
-                                u = sil_u[j]
-                            px = px0 + ex * rad * u
-                            py = py0 + ey * rad * u
-                            pz = pz0 + ez * rad * u
-                            # _project inlined by hand: as a call in this innermost loop it
-                            # measured 5-30 % slower (tools/bench_track.py)
-                            xc = R[c, 0, 0] * px + R[c, 0, 1] * py + R[c, 0, 2] * pz + t[c, 0]
-                            yc = R[c, 1, 0] * px + R[c, 1, 1] * py + R[c, 1, 2] * pz + t[c, 1]
-                            zc = R[c, 2, 0] * px + R[c, 2, 1] * py + R[c, 2, 2] * pz + t[c, 2]
-                            # a sample out of view (behind the camera, past the lens fold or
-                            # outside the image) costs OUT_OF_VIEW_COST
-                            cost = OUT_OF_VIEW_COST
-                            if zc > 1e-6:
-                                x = xc / zc
-                                y = yc / zc
-                                r2 = x * x + y * y
-                                if r2 <= max_r2[c]:
-                                    radial = 1.0 + r2 * (dist[c, 0] + r2 * (dist[c, 1] + r2 * dist[c, 4]))
-                                    xd = x * radial + 2.0 * dist[c, 2] * x * y + dist[c, 3] * (r2 + 2.0 * x * x)
-                                    yd = y * radial + dist[c, 2] * (r2 + 2.0 * y * y) + 2.0 * dist[c, 3] * x * y
-                                    uu = K[c, 0, 0] * xd + K[c, 0, 1] * yd + K[c, 0, 2]
-                                    vv = K[c, 1, 1] * yd + K[c, 1, 2]
-                                    ui = int(np.rint(uu))
-                                    vi = int(np.rint(vv))
-                                    if ui >= 0 and ui < W and vi >= 0 and vi < H:
-                                        flat = (c * H + vi) * W + ui
-                                        cost = lut[edge_map[flat]] if kind == 0 else lut[sil_map[flat]]
-                            if kind == 0:
-                                e_sum += cost
-                                e_cnt += 1
-                            else:
-                                s_sum += cost
-                                s_cnt += 1
-            out_edge[n, c] = e_sum / e_cnt if e_cnt > 0 else 0.0
-            out_sil[n, c] = s_sum / s_cnt if s_cnt > 0 else 0.0
+        _forward_one(x[n], rest, clav, hip, kx, kk, start[n], end[n])
+        ok = _within_limits_one(x[n], lo, hi) and not _intersecting_one(start[n], end[n], radii, pairs, shrink)
+        possible[n] = ok
+        if not ok:
+            out_ll[n] = -np.inf
+            continue
+        if not (use_edge or use_sil):
+            out_ll[n] = 0.0
+            continue
+        # summed as log_weights always has: ll = 0 - sum_c edge_c - sum_c sil_c
+        e_tot, s_tot = _particle_errors(start, end, n, radii, centres, R, t, K, dist, max_r2, sample_s, sample_u,
+                                        n_edge, edge_map, sil_map, lut, H, W, out_edge, out_sil)
+        ll = 0.0
+        if use_edge:
+            ll -= e_tot
+        if use_sil:
+            ll -= s_tot
+        out_ll[n] = ll
 
 
 def _project_impl(px, py, pz, R, t, K, dist, max_r2, c):
@@ -581,13 +691,17 @@ def _coverage_impl(start, end, radii, centres, R, t, K, dist, max_r2, fg_uv, fg_
 
 if _nb is not None:
     _prange = _nb.prange
-    _kernel = _nb.njit(parallel=True, cache=True, fastmath=False)(_kernel_impl)
     _project = _nb.njit(cache=True, fastmath=False, inline="always")(_project_impl)
     _axis_and_contour_dir = _nb.njit(cache=True, fastmath=False, inline="always")(_axis_and_contour_dir_impl)
+    # "contract" lets the compiler fuse a * b + c into one instruction (one rounding instead
+    # of two; no reordering): about 15 % faster; results agree with errors_numpy to ~1e-15
+    _particle_errors = _nb.njit(cache=True, fastmath={"contract"})(_particle_errors_impl)
+    _kernel = _nb.njit(parallel=True, cache=True, fastmath=False)(_kernel_impl)
+    _loglik_kernel = _nb.njit(parallel=True, cache=True, fastmath=False)(_loglik_impl)
     _coverage_kernel = _nb.njit(parallel=True, cache=True, fastmath=False)(_coverage_impl)
 else:  # pragma: no cover
     _prange = range
-    _kernel = _coverage_kernel = None
+    _kernel = _coverage_kernel = _loglik_kernel = None
 
 
 def errors_numpy(model, x, evidence, pattern=None, pose=None):
