@@ -249,11 +249,14 @@ class _ContextProgramCache:
 
 
 def _fast_program_class(base):
-    """``base`` (pyrender's ``ShaderProgram``) with uniform locations looked up once per program.
+    """``base`` (pyrender's ``ShaderProgram``) that sends GL only the uniforms that changed.
 
-    pyrender asks GL for a uniform's location on every ``set_uniform`` (about 180 per
-    camera here); the values sent, their GL types and the silent skipping of unknown
-    names are pyrender's own.
+    pyrender sets every uniform of every primitive before drawing it (about 180 calls
+    per camera here: the camera, the lights and the material, again and again), and asks
+    GL for the uniform's location each time.  A program keeps its uniforms' values
+    until it is relinked, so a value equal to the one last sent is skipped, and the
+    locations are looked up once.  The values sent, their GL types and the silent
+    skipping of unknown names are pyrender's own.
     """
     from OpenGL.GL import glGetUniformLocation, glUniform1f, glUniform1i, glUniform1ui
 
@@ -262,30 +265,42 @@ def _fast_program_class(base):
     class _Program(base):
         def set_uniform(self, name, value, unsigned=False):
             key = (self._program_id, name)
-            locs = self.__dict__.setdefault("_bpf_locs", {})
-            loc = locs.get(key)
-            if loc is None:
-                loc = locs[key] = glGetUniformLocation(self._program_id, name)
+            cache = self.__dict__.setdefault("_bpf_uniforms", {})   # key -> [location, last value sent]
+            entry = cache.get(key)
+            if entry is None:
+                entry = cache[key] = [glGetUniformLocation(self._program_id, name), None]
+            loc = entry[0]
             if loc == -1:
                 return
             try:
                 if isinstance(value, np.ndarray):
                     if value.ndim == 1:
                         if np.issubdtype(value.dtype, np.unsignedinteger) or unsigned:
-                            dtype, value = "u", value.astype(np.uint32)
+                            kind, value = "u", value.astype(np.uint32)
                         elif np.issubdtype(value.dtype, np.integer):
-                            dtype, value = "i", value.astype(np.int32)
+                            kind, value = "i", value.astype(np.int32)
                         else:
-                            dtype, value = "f", value.astype(np.float32)
-                        funcs[(value.shape[0], dtype)](loc, 1, value)
+                            kind, value = "f", value.astype(np.float32)
+                        sent = (kind, value.shape, value.tobytes())
+                        if sent != entry[1]:
+                            funcs[(value.shape[0], kind)](loc, 1, value)
                     else:
-                        funcs[(value.shape[0], value.shape[1])](loc, 1, True, value)
+                        sent = ("m", value.shape, value.dtype.str, value.tobytes())
+                        if sent != entry[1]:
+                            funcs[(value.shape[0], value.shape[1])](loc, 1, True, value)
                 elif isinstance(value, float):
-                    glUniform1f(loc, value)
+                    sent = ("1f", value)
+                    if sent != entry[1]:
+                        glUniform1f(loc, value)
                 elif isinstance(value, int):      # bool included, as int(value)
-                    (glUniform1ui if unsigned else glUniform1i)(loc, int(value))
+                    sent = ("1u" if unsigned else "1i", int(value))
+                    if sent != entry[1]:
+                        (glUniform1ui if unsigned else glUniform1i)(loc, int(value))
+                else:
+                    return
+                entry[1] = sent
             except Exception:   # pyrender ignores uniforms it cannot set
-                pass
+                entry[1] = None
 
     return _Program
 
