@@ -3,8 +3,13 @@
 #   1. the OSMesa system library (Debian/Ubuntu package libosmesa6), for
 #      pyrender's off-screen rendering (PYOPENGL_PLATFORM=osmesa);
 #   2. uv (one on PATH if recent enough, else a private copy in .tools/uv);
-#   3. .venv from uv.lock (runtime + dev dependencies, project editable).
-# Safe to run again: each step is skipped or is a no-op when already done.
+#   3. .venv from uv.lock (runtime + dev dependencies, project editable);
+#   4. bytecode: every module compiled to .pyc once (the packages once per
+#      uv.lock, the project's sources whenever they changed);
+#   5. numba's on-disk cache of the compiled kernels filled, by tracking a tiny
+#      synthetic sequence once (again only when a file with kernels changed).
+# Safe to run again: each step is skipped or is a no-op when already done, and
+# steps 4-5 print nothing unless they do work.
 set -euo pipefail
 
 ROOT="$(cd "$(dirname "${BASH_SOURCE[0]}")/.." && pwd)"
@@ -79,4 +84,82 @@ export UV_PROJECT_ENVIRONMENT="$ROOT/.venv"
 unset VIRTUAL_ENV
 say "venv: uv sync --frozen --python python3 -> .venv"
 "$UV" sync --frozen --python python3
+
+PY="$ROOT/.venv/bin/python"
+
+# --- 4. bytecode -------------------------------------------------------------
+# Without .pyc files (uv does not write them; PYTHONDONTWRITEBYTECODE, set here
+# and often in CI, stops Python writing them) every import compiles from
+# source: 3-5 s of every 'bpfsim track' start.  The packages are compiled once
+# per uv.lock and interpreter (stamp in .venv), the project's own sources
+# every time (compileall skips the files whose .pyc is current).
+stamp="$ROOT/.venv/.bpf-bytecode"
+want="$(cat uv.lock "$ROOT/.venv/pyvenv.cfg" | sha256sum | cut -d' ' -f1)"
+if [ "$(cat "$stamp" 2>/dev/null)" != "$want" ]; then
+    say "bytecode: compiling the packages in .venv (once per uv.lock)"
+    "$PY" -m compileall -q -j 0 "$ROOT/.venv/lib" >/dev/null 2>&1 || true   # a few packages ship test files that do not compile
+    printf '%s\n' "$want" >"$stamp"
+fi
+"$PY" -m compileall -q bpfsim tracker tools >/dev/null 2>&1 || true    # a file being edited may not compile yet
+
+# --- 5. numba cache ----------------------------------------------------------
+# The kernels (tracker/, bpfsim/png.py) are compiled on first use, 6-8 s, and
+# cached beside their sources (__pycache__/*.nbi, *.nbc), keyed by each source
+# file's time stamp and size.  Tracking a tiny synthetic sequence once, through
+# the same code as 'bpfsim track' (APF with every weighting term, the health
+# monitor, PNG decoding), fills the cache, so a user's first run finds it.
+# Stamp: the numba version and the time stamps and sizes of the files with kernels.
+kernels="$(grep -l numba tracker/*.py bpfsim/*.py 2>/dev/null | sort)"
+stamp="$ROOT/.venv/.bpf-numba-cache"
+want="$( { "$PY" -c 'import importlib.metadata as m, sys; print(m.version("numba"), sys.version)' 2>/dev/null; \
+           stat -c '%n %s %Y' $kernels; } | sha256sum | cut -d' ' -f1)"
+if [ "$(cat "$stamp" 2>/dev/null)" != "$want" ]; then
+    say "numba: compiling the kernels into numba's cache (once per change of a file with kernels)"
+    if OMP_NUM_THREADS=1 "$PY" - "$ROOT" >"$ROOT/.venv/.bpf-numba-cache.log" 2>&1 <<'PYEOF'
+"""Track 3 frames of a tiny synthetic sequence (no renderer needed): compiles every kernel once."""
+import sys
+import tempfile
+from pathlib import Path
+
+import numpy as np
+
+root = Path(sys.argv[1])
+sys.path.insert(0, str(root))
+from bpfsim.commands.track import run_tracking                          # noqa: E402
+from bpfsim.seqio import SequenceWriter, encode_frame                   # noqa: E402
+from tracker import body as B                                           # noqa: E402
+from tracker.camera import Camera, look_at                              # noqa: E402
+
+rest = np.array([[0, 0, 0.50], [0, 0, 0.26], [0, 0, -0.29], [0, 0, -0.25], [0, 0, -0.29], [0, 0, -0.25],
+                 [0, 0, -0.42], [0, 0, -0.42], [0, 0, -0.42], [0, 0, -0.42]], float)
+body = B.BodyModel.from_lengths(rest, [[0, 0.18, -0.03], [0, -0.18, -0.03]], [[0, 0.09, -0.05], [0, -0.09, -0.05]],
+                                [[0, 1.0, 0], [0, 1.0, 0], [0, -1.0, 0], [0, -1.0, 0]], name="warm")
+W, H = 64, 48
+K = np.array([[60.0, 0, W / 2], [0, 60.0, H / 2], [0, 0, 1]])
+cams = []
+for i, eye in enumerate(([4.0, 0, 1.2], [0, 4.0, 1.2], [-4.0, 0, 1.2], [0, -4.0, 1.2])):
+    R, t = look_at(eye, [0, 0, 1.0])
+    cams.append(Camera(f"C{i + 1}", K, np.zeros(5), R, t, W, H))
+x = np.zeros(B.N_DOF)
+x[2] = 0.94
+yy, xx = np.mgrid[:H, :W]
+sil = np.stack([((xx - W / 2) ** 2 / 36 + (yy - H / 2) ** 2 / 400 < 1).astype(np.uint8) * 255] * 4)
+edges = np.stack([(np.abs(np.gradient(s.astype(float))[1]) > 0).astype(np.uint8) * 255 for s in sil])
+images = np.repeat(sil[..., None], 3, axis=3)
+joints = B.joint_centres(body, x)[0]
+with tempfile.TemporaryDirectory() as tmp:
+    seq = Path(tmp) / "warm.mcap"
+    with SequenceWriter(seq, scene_toml="", scene={"name": "warm"}, body=body, cameras=cams, fps=60.0) as w:
+        for f in range(4):
+            w.write_frame(f, encode_frame(images, sil, edges), x, joints, "walk")
+    for terms, extra in ((None, {}), (["edge", "silhouette", "coverage"], {"recover": True})):
+        run_tracking(seq, Path(tmp) / "run.mcap", particles=8, layers=2, seed=1, frames=3, terms=terms, **extra)
+print("numba cache warm")
+PYEOF
+    then
+        printf '%s\n' "$want" >"$stamp"
+    else
+        say "numba: warming the cache failed (see .venv/.bpf-numba-cache.log); the first run will compile"
+    fi
+fi
 say "done"
