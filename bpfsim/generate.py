@@ -76,6 +76,8 @@ class GenerateStats:
         Wall time from the call to the first written batch (a frame, or a worker's chunk), s.
     first_frames : int
         Frames in that first batch.
+    processes : int
+        Worker processes used (1: none, all in the calling process).
     stages : dict of str -> float
         Summed time spent in each stage of :data:`STAGES`, s (threads' times add up,
         so the sum can exceed ``wall_s``).
@@ -87,6 +89,7 @@ class GenerateStats:
     total_s: float = 0.0
     first_s: float = 0.0
     first_frames: int = 0
+    processes: int = 1
     stages: dict = field(default_factory=lambda: {s: 0.0 for s in STAGES})
     _lock: threading.Lock = field(default_factory=threading.Lock, repr=False, compare=False)
 
@@ -435,6 +438,7 @@ def generate(spec, out_path, *, frames: int | None = None, renderer=None, worker
             pool.shutdown(wait=False, cancel_futures=True)       # fewer frames than guessed: stay here
             pool, n_proc = None, 1
         stats.cameras = len(cameras)
+        stats.processes = n_proc if pool is not None else 1
         deg = spec.degradations
         mesh = prep.mesh
         render_body = motion.body

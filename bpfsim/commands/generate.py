@@ -4,7 +4,8 @@ Steps: load (parse the scene, build the motion and cameras) -> render (with
 degradations and evidence) -> write (one MCAP, atomically; see :mod:`bpfsim.generate`
 and :mod:`bpfsim.seqio`).  Progress goes to stderr (a bar on a terminal, a plain line every few seconds in a log:
 :mod:`bpfsim.progress`); a one-line summary
-(frames, cameras, size, rate) to stdout.
+(frames, cameras, size, rate) to stdout.  Frames are rendered by worker processes, one per
+core, when the run is long enough (``--processes``; see :func:`bpfsim.generate.generate`).
 """
 
 from __future__ import annotations
@@ -24,9 +25,13 @@ def add_parser(sub) -> None:
     p.add_argument("scene", type=Path, help="scene file (TOML, see bpfsim/scene.py)")
     p.add_argument("-o", "--output", type=Path, required=True, help="sequence file to write (.mcap)")
     p.add_argument("--frames", type=_positive_int, default=None, help="only the first N frames")
+    p.add_argument("--processes", type=_positive_int, default=None,
+                   help="worker processes that render and encode frames while this one writes them in order "
+                        "(1: none; default: one per core for runs of at least "
+                        "24 frames per process); the file is the same either way")
     p.add_argument("--workers", type=_count, default=2,
-                   help="threads for degradation, evidence and PNG encoding, overlapping rendering "
-                        "(0: none, all in one thread; default 2)")
+                   help="without worker processes: threads for degradation, evidence and PNG encoding, "
+                        "overlapping rendering (0: none, all in one thread; default 2)")
     p.add_argument("--no-progress", action="store_true", help="no progress bar")
     add_force(p)
     p.set_defaults(func=run)
@@ -45,10 +50,12 @@ def run(args) -> int:
     spec = load_scene(args.scene)                                   # load
     stats = GenerateStats()
     out = generate(spec, args.output, frames=args.frames, workers=args.workers,   # render -> write
-                   progress=not args.no_progress, stats=stats)
+                   processes=args.processes, progress=not args.no_progress, stats=stats)
     size_mb = out.stat().st_size / 1e6
+    how = f"{stats.processes} worker processes" if stats.processes > 1 else "in-process"
     print(f"wrote {out}: {stats.frames} frames x {stats.cameras} cameras, {size_mb:.1f} MB, "
-          f"{stats.fps:.1f} frames/s (load {stats.stages['load']:.1f} s)")
+          f"{stats.fps:.1f} frames/s ({how}; load {stats.stages['load']:.1f} s, "
+          f"{stats.fps_total:.1f} frames/s with start-up)")
     return 0
 
 

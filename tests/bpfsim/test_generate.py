@@ -140,12 +140,60 @@ def test_degradations_seeded_and_prefix_stable(tmp_path):
     assert not np.array_equal(clean.images, a.images) and not np.array_equal(clean.silhouettes, a.silhouettes)
 
 
+def test_worker_processes_write_the_serial_file(tmp_path):
+    """processes=2 (frames in chunks, in two processes) writes the very bytes of the serial path."""
+    from bpfsim.generate import CHUNK_FRAMES
+
+    spec = load_scene(tiny_scene(tmp_path, extra="[degradations]\nnoise_sigma = 3.0\nholes = 2\nshadow = true\n"))
+    serial = generate(spec, tmp_path / "serial.mcap", processes=1, workers=0)
+    stats = GenerateStats()
+    parallel = generate(spec, tmp_path / "parallel.mcap", processes=2, stats=stats)
+    assert stats.processes == 2 and stats.frames == 6 > CHUNK_FRAMES      # two chunks, one per process
+    assert parallel.read_bytes() == serial.read_bytes()
+
+
+@pytest.mark.osmesa
+@needs_osmesa
+def test_worker_processes_pyrender_match_serial(tmp_path):
+    spec = load_scene(tiny_scene(tmp_path, backend="pyrender", stop=12))
+    serial = read_sequence(generate(spec, tmp_path / "s.mcap", processes=1), load_images=True)
+    parallel = read_sequence(generate(spec, tmp_path / "p.mcap", processes=2), load_images=True)
+    assert parallel.n_frames == serial.n_frames == 5          # two chunks
+    for kind in ("images", "silhouettes", "edges"):
+        np.testing.assert_array_equal(getattr(parallel, kind), getattr(serial, kind))
+
+
+def test_worker_process_failure_leaves_nothing(tmp_path):
+    """An error inside a worker process (here: a non-finite pose at frame 5) reaches the caller; no file."""
+    from bpfsim.generate import prepare
+
+    spec = load_scene(tiny_scene(tmp_path))
+    prep = prepare(spec)
+    configs = prep.motion.configs.copy()
+    configs[5, 0] = np.nan
+    bad = dataclasses.replace(prep, motion=dataclasses.replace(prep.motion, configs=configs))
+    out_dir = tmp_path / "out"
+    with pytest.raises(ValueError, match="finite configuration"):
+        generate(spec, out_dir / "bad.mcap", processes=2, prepared=bad)
+    assert list(out_dir.iterdir()) == []
+
+
+def test_auto_processes():
+    """One process per core for long runs, none for short ones (start-up would dominate), at most 8."""
+    from bpfsim.generate import AUTO_MIN_FRAMES_PER_PROCESS as M, auto_processes
+
+    assert auto_processes(M - 1, cores=2) == 1 and auto_processes(2 * M, cores=2) == 2
+    assert auto_processes(235, cores=1) == 1 and auto_processes(10 ** 6, cores=64) == 8
+
+
 def test_generate_checks_arguments(tmp_path):
     spec = load_scene(tiny_scene(tmp_path))
     with pytest.raises(ValueError, match=r"frames must be an integer in 1\.\.6"):
         generate(spec, tmp_path / "x.mcap", frames=7)
     with pytest.raises(ValueError, match="workers"):
         generate(spec, tmp_path / "x.mcap", workers=-1)
+    with pytest.raises(ValueError, match="processes"):
+        generate(spec, tmp_path / "x.mcap", processes=0)
     assert not (tmp_path / "x.mcap").exists()
 
 
