@@ -36,9 +36,8 @@ from dataclasses import dataclass
 import numpy as np
 
 from tracker import resampling as _resampling
-from tracker.annealing import next_beta
+from tracker.annealing import next_beta, tempered_weights
 from tracker.estimate import weighted_mean
-from tracker.resampling import ess
 
 __all__ = ["AnnealedPF", "FrameResult"]
 
@@ -131,10 +130,8 @@ class AnnealedPF:
                 # every hypothesis impossible: keep them all, equally weighted
                 ll = np.zeros(N)
             beta = next_beta(ll, alpha)
-            lw = np.where(np.isfinite(ll), beta * ll, -np.inf)
-            W = np.exp(lw - lw.max())
-            W /= W.sum()
-            ess_r[k], beta_r[k], best[k] = ess(lw), beta, ll.max()
+            W, ess_r[k] = tempered_weights(ll, beta)       # W ~ exp(beta ll), normalised
+            beta_r[k], best[k] = beta, ll.max()
             if r > 1:
                 A = self.resample(W, N, self.rng)
                 x, labels = x[A], labels[A]

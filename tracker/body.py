@@ -394,12 +394,22 @@ def within_limits(x: np.ndarray) -> np.ndarray:
 # so that nothing is allocated per particle.  ``forward``/``intersecting``/``within_limits``
 # stay the NumPy reference; tests check that the compiled path agrees with them.
 
+import os as _os
+import weakref as _weakref
+
+# numba's "omp" threading layer runs its prange loops on GNU OpenMP, whose idle threads
+# by default spin before they sleep.  Where there are more runnable threads than cores
+# (two filter threads beside other work on a 2-core machine) a spinning thread holds the
+# core the other one needs: a 40 x 5 filter step measured 15 frames/s on 2 threads
+# against 250 on 1.  Passive waiting (sleep at once, woken per loop: ~10 us each) fixes
+# that and costs nothing measurable otherwise.  Read when libgomp loads (at the first
+# parallel loop), so a user's own setting wins.
+_os.environ.setdefault("OMP_WAIT_POLICY", "PASSIVE")
+
 try:
     import numba as _nb
 except ImportError:  # pragma: no cover - numba is a declared dependency
     _nb = None
-
-import weakref as _weakref
 
 _KERNEL_ARRAYS = _weakref.WeakKeyDictionary()
 

@@ -6,11 +6,16 @@ Euler angles component by component is wrong when they wrap (a yaw of
 
 * the translation is an ordinary weighted mean;
 * every 3-DOF rotation group (torso, head, shoulders, hips) is averaged as a
-  rotation (:func:`tracker.rotations.average_rotations`) and turned back into
-  that group's Euler angles;
+  rotation (:func:`tracker.rotations.average_rotations`: the chordal mean,
+  ``sum_i W_i R_i`` projected onto SO(3) by SVD) and turned back into that
+  group's Euler angles (middle angle in [-pi/2, pi/2], as scipy's ``as_euler``);
 * 1- and 2-DOF groups (hinges, clavicles, pelvis) use the circular mean;
 * every angle is finally moved by a multiple of 2 pi to lie nearest to the
   best particle's value, so unwrapped angles (yaw) stay continuous.
+
+:func:`weighted_mean` is one compiled pass over the particles (it runs once
+per frame in the filter, and was a tenth of a 40 x 5 step in NumPy and scipy);
+:func:`weighted_mean_numpy` is the reference it is tested against.
 """
 
 from __future__ import annotations
@@ -19,10 +24,17 @@ import numpy as np
 
 from tracker.rotations import average_rotations, circular_mean, euler_to_matrix, matrix_to_euler
 
-__all__ = ["weighted_mean", "ROTATION_GROUPS"]
+__all__ = ["weighted_mean", "weighted_mean_numpy", "ROTATION_GROUPS"]
 
 #: (first index, Euler order) of the 3-DOF rotation groups of tracker.body
 ROTATION_GROUPS = ((3, "ZYX"), (6, "YXZ"), (11, "YXZ"), (17, "YXZ"), (23, "YXZ"), (27, "YXZ"))
+
+_GROUP_START = np.array([i for i, _ in ROTATION_GROUPS], dtype=np.int64)
+_GROUP_ZYX = np.array([order == "ZYX" for _, order in ROTATION_GROUPS])
+assert all(order in ("ZYX", "YXZ") for _, order in ROTATION_GROUPS)
+#: the angles averaged on the circle: those of no 3-DOF group
+_CIRCULAR = np.array([i for i in range(3, 31) if not any(g <= i < g + 3 for g, _ in ROTATION_GROUPS)],
+                     dtype=np.int64)
 
 
 def weighted_mean(x: np.ndarray, W: np.ndarray) -> np.ndarray:
@@ -39,6 +51,17 @@ def weighted_mean(x: np.ndarray, W: np.ndarray) -> np.ndarray:
     -------
     (31,) ndarray
     """
+    x = np.ascontiguousarray(x, dtype=float)
+    W = np.ascontiguousarray(W, dtype=float)
+    if _kernel is None:  # pragma: no cover
+        return weighted_mean_numpy(x, W)
+    out = np.empty(x.shape[1])
+    _kernel(x, W, _GROUP_START, _GROUP_ZYX, _CIRCULAR, out)
+    return out
+
+
+def weighted_mean_numpy(x: np.ndarray, W: np.ndarray) -> np.ndarray:
+    """NumPy/scipy reference of :func:`weighted_mean` (same results to ~1e-12, slower)."""
     x = np.asarray(x, float)
     W = np.asarray(W, float)
     out = circular_mean(x, W, axis=0)
@@ -50,3 +73,68 @@ def weighted_mean(x: np.ndarray, W: np.ndarray) -> np.ndarray:
     ang = slice(3, None)
     out[ang] = ref[ang] + (out[ang] - ref[ang] + np.pi) % (2 * np.pi) - np.pi
     return out
+
+
+def _kernel_impl(x, W, group_start, group_zyx, circular, out):
+    N, D = x.shape
+    best = 0
+    for n in range(N):
+        if W[n] > W[best]:
+            best = n
+    for d in range(3):
+        acc = 0.0
+        for n in range(N):
+            acc += W[n] * x[n, d]
+        out[d] = acc
+    for k in range(circular.shape[0]):
+        d = circular[k]
+        sn = 0.0
+        cs = 0.0
+        for n in range(N):
+            sn += W[n] * np.sin(x[n, d])
+            cs += W[n] * np.cos(x[n, d])
+        out[d] = np.arctan2(sn, cs)
+    M = np.empty((3, 3))
+    for gi in range(group_start.shape[0]):
+        i = group_start[gi]
+        zyx = group_zyx[gi]
+        M[:] = 0.0
+        for n in range(N):
+            if zyx:
+                R = _mm(_mm(_rz(x[n, i]), _ry(x[n, i + 1])), _rx(x[n, i + 2]))
+            else:
+                R = _mm(_mm(_ry(x[n, i]), _rx(x[n, i + 1])), _rz(x[n, i + 2]))
+            w = W[n]
+            for a in range(3):
+                for b in range(3):
+                    M[a, b] += w * R[3 * a + b]
+        U, _, Vt = np.linalg.svd(M)
+        Q = U @ Vt
+        if np.linalg.det(Q) < 0:          # reflection: flip the last singular direction
+            for a in range(3):
+                U[a, 2] = -U[a, 2]
+            Q = U @ Vt
+        if zyx:      # Q = Rz(a) Ry(b) Rx(c)
+            out[i + 1] = np.arctan2(-Q[2, 0], np.hypot(Q[2, 1], Q[2, 2]))
+            out[i] = np.arctan2(Q[1, 0], Q[0, 0])
+            out[i + 2] = np.arctan2(Q[2, 1], Q[2, 2])
+        else:        # Q = Ry(a) Rx(b) Rz(c)
+            out[i + 1] = np.arctan2(-Q[1, 2], np.hypot(Q[0, 2], Q[2, 2]))
+            out[i] = np.arctan2(Q[0, 2], Q[2, 2])
+            out[i + 2] = np.arctan2(Q[1, 0], Q[1, 1])
+    for d in range(3, D):
+        ref = x[best, d]
+        out[d] = ref + (out[d] - ref + np.pi) % (2 * np.pi) - np.pi
+
+
+try:
+    import numba as _nb
+except ImportError:  # pragma: no cover - numba is a declared dependency
+    _nb = None
+
+if _nb is not None:
+    from tracker.body import _mm, _rx, _ry, _rz  # compiled 9-tuple rotation helpers
+
+    _kernel = _nb.njit(cache=True)(_kernel_impl)
+else:  # pragma: no cover
+    _kernel = None
