@@ -58,3 +58,63 @@ def test_weighted_mean_handles_yaw_wrap():
     assert m[0] == pytest.approx(2.0)
     x[:, 3] = [7.0, 7.2]                       # unwrapped yaw stays unwrapped
     assert weighted_mean(x, np.array([0.5, 0.5]))[3] == pytest.approx(7.1, abs=1e-6)
+
+
+def _next_beta_brentq(ll, survival, beta_max=1e6):
+    """The earlier implementation: scipy's brentq over NumPy survival rates (the reference)."""
+    from scipy.optimize import brentq
+
+    lo = 1e-12
+    if survival_rate(ll, lo) <= survival:
+        return lo
+    if survival_rate(ll, beta_max) >= survival:
+        return beta_max
+    return float(np.exp(brentq(lambda lb: survival_rate(ll, np.exp(lb)) - survival, np.log(lo), np.log(beta_max),
+                               xtol=1e-6)))
+
+
+def test_compiled_beta_search_matches_brentq(rng):
+    """Same root as scipy's brentq to far below its tolerance (1e-6 in log beta), on varied inputs."""
+    for trial in range(150):
+        n = int(rng.choice([5, 40, 400, 4000]))
+        ll = -rng.gamma(rng.uniform(0.3, 5), rng.uniform(0.01, 3), size=n) * 10 ** rng.uniform(-3, 1)
+        if trial % 3 == 0:
+            ll[rng.random(n) < 0.3] = -np.inf
+            ll[0] = -1.0
+        alpha = float(rng.choice([0.2, 0.5, 0.8]))
+        if abs(np.isfinite(ll).mean() - alpha) < 0.02:            # target at the bracket's end: ill-posed
+            continue
+        assert np.log(next_beta(ll, alpha)) == pytest.approx(np.log(_next_beta_brentq(ll, alpha)), abs=1e-9)
+
+
+def test_tempered_weights_are_the_normalised_exponentials(rng):
+    from tracker.annealing import tempered_weights
+
+    ll = -rng.gamma(2.0, 1.0, size=300)
+    ll[:30] = -np.inf
+    W, e = tempered_weights(ll, 0.7)
+    lw = np.where(np.isfinite(ll), 0.7 * ll, -np.inf)
+    ref = np.exp(lw - lw.max())
+    np.testing.assert_allclose(W, ref / ref.sum(), rtol=1e-12, atol=0)
+    assert W[:30].max() == 0.0 and W.sum() == pytest.approx(1.0, abs=1e-12)
+    assert e == pytest.approx(resampling.ess(lw), rel=1e-12)
+
+
+def test_compiled_weighted_mean_matches_the_reference(walk16, rng):
+    """The one-pass compiled estimate against the NumPy/scipy one (rotation averaging by SVD)."""
+    from tracker.estimate import weighted_mean_numpy
+
+    _, _, configs = walk16
+    for trial in range(60):
+        n = int(rng.choice([1, 2, 40, 500]))
+        x = configs[rng.integers(0, len(configs))] + rng.uniform(0.01, 0.6) * rng.standard_normal((n, 31))
+        x[:, 3] += 2 * np.pi * rng.integers(-2, 3)                    # unwrapped yaw
+        x[:, 12] += rng.choice([0.0, 1.6])                            # shoulder abduction past 90 deg
+        W = rng.dirichlet(np.full(n, rng.uniform(0.1, 3.0)))
+        a, b = weighted_mean(x, W), weighted_mean_numpy(x, W)
+        np.testing.assert_allclose(a[:3], b[:3], rtol=0, atol=1e-12)
+        # angles: the same to round-off, or (where an angle lies half a turn from the best
+        # particle's, so round-off decides the unwrapping) a whole turn apart
+        d = a[3:] - b[3:]
+        np.testing.assert_allclose((d + np.pi) % (2 * np.pi) - np.pi, 0.0, rtol=0, atol=1e-10)
+        assert np.all((np.abs(d) < 1e-10) | (np.abs(np.abs(d) - 2 * np.pi) < 1e-10))

@@ -122,3 +122,30 @@ def test_track_command_passes_its_settings(regress_seq, tmp_path, capsys):
     assert main(["track", str(regress_seq.path), "--terms", "edge,shading", "-o", str(tmp_path / "bad.mcap")]) == 2
     assert "unknown weighting terms ['shading']" in capsys.readouterr().err
     assert not (tmp_path / "bad.mcap").exists()
+
+
+def test_same_seed_same_run_whatever_the_thread_count(regress_seq, P):
+    """The filter's particles are split across numba's threads; 1 and 2 threads give the same bits."""
+    from functools import partial
+
+    import numba
+
+    from tracker.weighting import Evidence, log_weights
+
+    if numba.config.NUMBA_NUM_THREADS < 2:
+        pytest.skip("one CPU: numba has one thread")
+    seq = regress_seq
+    evs = [Evidence(seq.cameras, seq.silhouettes[t], seq.edges[t]) for t in range(1, 9)]
+    before = numba.get_num_threads()
+    runs = {}
+    try:
+        for k in (1, 2):
+            numba.set_num_threads(k)
+            pf = AnnealedPF(GaussianDynamics(P), 40, 5, 0.5, "systematic", np.random.default_rng(9))
+            pf.start(seq.gt_config[0])
+            runs[k] = [pf.step(partial(log_weights, seq.body, evidence=ev)) for ev in evs]
+    finally:
+        numba.set_num_threads(before)
+    for a, b in zip(runs[1], runs[2]):
+        for key in ("estimate", "ess", "beta", "max_loglik", "share"):
+            np.testing.assert_array_equal(getattr(a, key), getattr(b, key))

@@ -78,3 +78,22 @@ def test_tracker_never_imports_bpfsim():
             "print(bad); sys.exit(1 if bad else 0)")
     r = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True)
     assert r.returncode == 0, r.stdout + r.stderr
+
+
+def test_compiled_kinematics_and_possibility_test_match_numpy(walk16, rng):
+    """tracker.body.forward_points (the fused kernel's parts) against forward / within_limits / intersecting."""
+    _, model, x = walk16
+    X = x[rng.integers(0, len(x), 3000)] + rng.choice([0.0, 0.05, 0.3], 3000)[:, None] * rng.standard_normal((3000, 31))
+    X[:50, 3:] += 2 * np.pi * rng.integers(-2, 3, (50, 28))      # wrapped angles: same poses
+    start, end, possible = B.forward_points(model, X)
+    pose = B.forward(model, X)
+    np.testing.assert_allclose(start, pose.start, rtol=0, atol=1e-12)
+    np.testing.assert_allclose(end, pose.end, rtol=0, atol=1e-12)
+    expected = B.within_limits(X) & ~B.intersecting(model, pose=pose)
+    assert 0.2 < expected.mean() < 0.9                            # both kinds are well represented
+    np.testing.assert_array_equal(possible, expected)
+    bad = X[:3].copy()
+    bad[0, 5] = np.nan                                            # NaN is never a possible angle
+    bad[1, 26] = np.deg2rad(-90)                                  # knee bent backwards
+    bad[2, 4] = np.deg2rad(61)                                    # torso pitched past the limit
+    assert not B.forward_points(model, bad)[2].any()

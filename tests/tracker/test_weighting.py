@@ -161,3 +161,73 @@ def test_unknown_or_empty_terms_are_refused():
         check_terms(("edges",))
     with pytest.raises(ValueError, match="unknown weighting terms"):
         check_terms(())
+
+
+# --- the fused compiled path (issue 12) -------------------------------------------
+
+def _mixed_particles(seq, t, rng, n=200):
+    """Particles round the truth at several spreads, some impossible, some out of view."""
+    spread = np.resize(np.repeat([0.0, 0.02, 0.1, 0.3], -(-n // 4)), n)
+    x = seq.gt_config[t] + spread[:, None] * rng.standard_normal((n, 31))
+    x[:6, :2] += np.linspace(0.5, 8.0, 6)[:, None]            # walked out through the edge of the views
+    x[6, 2] += 50.0                                           # above every camera
+    x[7, 23:31] = 0.0
+    x[7, 24], x[7, 28] = np.deg2rad(-30), np.deg2rad(30)      # thighs through each other
+    x[8, 26] = np.deg2rad(-90)                                # knee bent backwards
+    x[9, 3] += 4 * np.pi                                      # yaw wrapped twice: same pose
+    return x
+
+
+@pytest.mark.parametrize("terms", [("edge", "silhouette"), ("edge",), ("silhouette", "coverage"),
+                                   ("edge", "silhouette", "coverage")])
+def test_fused_kernel_matches_the_numpy_reference(regress_seq, rng, terms):
+    """One compiled kernel (kinematics, limits, intersection, both terms) against the NumPy parts."""
+    from tracker.weighting import log_weights_numpy
+
+    seq = regress_seq
+    for t in (3, 21, 38):
+        ev = _evidence(seq, t)
+        x = _mixed_particles(seq, t, rng)
+        a, b = log_weights(seq.body, x, ev, terms=terms), log_weights_numpy(seq.body, x, ev, terms=terms)
+        np.testing.assert_array_equal(np.isfinite(a), np.isfinite(b))
+        assert np.isfinite(a).mean() > 0.5 and not np.isfinite(a[7:9]).any()
+        np.testing.assert_allclose(a[np.isfinite(a)], b[np.isfinite(b)], rtol=0, atol=1e-12)
+
+
+def test_log_weights_do_not_depend_on_the_thread_count(regress_seq, rng):
+    """Particles are split across threads, each computed alone: the same bits with 1 or 2 threads."""
+    import numba
+
+    if numba.config.NUMBA_NUM_THREADS < 2:
+        pytest.skip("one CPU: numba has one thread")
+    seq = regress_seq
+    ev = _evidence(seq, 12)
+    x = _mixed_particles(seq, 12, rng, n=301)
+    before = numba.get_num_threads()
+    try:
+        out = {}
+        for k in (1, 2):
+            numba.set_num_threads(k)
+            out[k] = (log_weights(seq.body, x, ev), log_weights(seq.body, x, ev, terms=ALL_TERMS), errors(seq.body, x, ev))
+    finally:
+        numba.set_num_threads(before)
+    np.testing.assert_array_equal(out[1][0], out[2][0])
+    np.testing.assert_array_equal(out[1][1], out[2][1])
+    for a, b in zip(out[1][2], out[2][2]):
+        np.testing.assert_array_equal(a, b)
+
+
+def test_log_weights_accepts_one_configuration_and_a_custom_pattern(regress_seq):
+    from tracker.weighting import SamplePattern, log_weights_numpy
+
+    seq = regress_seq
+    ev = _evidence(seq, 10)
+    x = seq.gt_config[10]
+    one = log_weights(seq.body, x, ev)
+    assert one.shape == (1,) and one[0] == log_weights(seq.body, x[None], ev)[0]
+    dense = SamplePattern.default(n_edge=25, n_rows=9, n_across=5)
+    assert dense.s.shape == dense.u.shape == (2 * 25 + 9 * 5,) and dense.n_edge == 50
+    np.testing.assert_allclose(log_weights(seq.body, x, ev, pattern=dense),
+                               log_weights_numpy(seq.body, x, ev, pattern=dense), rtol=0, atol=1e-12)
+    with pytest.raises(ValueError, match=r"\(N, 31\)"):
+        log_weights(seq.body, np.zeros((3, 30)), ev)
