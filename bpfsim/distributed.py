@@ -31,6 +31,9 @@ Progress is one line per finished task on stderr::
 
     [7/26 tasks, 41 s, about 111 s left] budget-walk: hmm-diag-p80 seed 3: tracked in 30.2 s
 
+(the time left is the tracking still to do -- particles x layers of each run -- at the
+worker time per particle-layer so far, spread over the workers).
+
 A task that fails is reported with its name and error (the tasks that need
 it are reported as not run) and the others go on; at the end
 :class:`bpfsim.experiment.RunsFailed` lists the failures and no results are
@@ -188,13 +191,14 @@ def _floor_task(exp, seq, models, cwd: str):
 
 
 def _sequence(seq):
-    """The sequence of ``seq`` (a SequenceRef), read once per worker process (the last one kept)."""
-    from bpfsim.seqio import read_sequence
+    """The sequence of ``seq`` (a SequenceRef), opened once per worker process (the last one kept;
+    :func:`bpfsim.seqio.open_sequence` decodes each frame once, when first tracked)."""
+    from bpfsim.seqio import open_sequence
 
     key = (str(seq.path), seq.sha256)
     if key not in _SEQUENCE_CACHE:
         _SEQUENCE_CACHE.clear()
-        _SEQUENCE_CACHE[key] = read_sequence(seq.path)
+        _SEQUENCE_CACHE[key] = open_sequence(seq.path)
     return _SEQUENCE_CACHE[key]
 
 
@@ -247,9 +251,13 @@ def run_distributed(exp, workers: int | None = None, scheduler: str | None = Non
     with connect(workers, scheduler) as client:
         info = client.scheduler_info()
         n_workers = len(info.get("workers", {}))
-        where = scheduler or f"a local cluster of {n_workers} worker process(es), one thread each"
-        _say(progress, f"== dask.distributed: {where}")
+        threads = sum(w.get("nthreads", 1) for w in info.get("workers", {}).values())
+        where = f"{scheduler} ({n_workers} worker(s), {threads} thread(s))" if scheduler else \
+            f"a local cluster of {n_workers} worker process(es), one thread each"
+        _say(progress, f"== dask.distributed: {where}"
+                       + ("; no worker connected yet, the tasks wait for one" if not n_workers else ""))
         tasks: dict = {}             # future -> (name, dependency futures)
+        work: dict = {}              # tracking future -> particles x layers (its cost, roughly)
         parts = []                   # (subject, sub-experiment, seq future, models future, floor future)
         for subj, sub in subs:
             sub.output.mkdir(parents=True, exist_ok=True)
@@ -271,6 +279,7 @@ def run_distributed(exp, workers: int | None = None, scheduler: str | None = Non
                                   key=key("track", f"{sub.name}-{job.run.label}-seed{job.seed}"),
                                   priority=job.run.particles * job.run.layers, pure=False)
                 tasks[f] = (job.name, (seq_f, models_f))
+                work[f] = job.run.particles * job.run.layers
                 mine.append(f)
             parts.append((subj, sub, seq_f, models_f, floor_f, mine))
         total = len(tasks)
@@ -278,9 +287,11 @@ def run_distributed(exp, workers: int | None = None, scheduler: str | None = Non
                        f"{sum(len(track_jobs(s)) for _, s in subs)} tracking run(s)"
                        + (f", {len(subs)} PCA floor(s)" if exp.pca_floor else ""))
         failures, done, busy_s = [], 0, 0.0
+        left_work, done_work = sum(work.values()), 0.0
         for fut in as_completed(list(tasks)):
             done += 1
             name, deps = tasks[fut]
+            left_work -= work.get(fut, 0)
             if fut.status == "error":
                 bad = [tasks[d][0] for d in deps if d.status == "error"]
                 what = f"not run: {', '.join(bad)} failed" if bad else describe_error(fut.exception())
@@ -290,11 +301,15 @@ def run_distributed(exp, workers: int | None = None, scheduler: str | None = Non
                 res = fut.result()
                 if isinstance(res, dict) and "status" in res:
                     status = f"{res['status']} in {res['seconds']:.1f} s"
-                    busy_s += res["seconds"] if res["status"] == "tracked" else 0.0
+                    if res["status"] == "tracked":
+                        busy_s += res["seconds"]
+                        done_work += work.get(fut, 0)
                 else:
                     status = "done"
             el = time.monotonic() - t0
-            left = f", about {el / done * (total - done):.0f} s left" if done < total else ""
+            # time left: the tracking still to do, at the worker time per unit of work so far
+            left = f", about {busy_s / done_work * left_work / max(n_workers, 1):.0f} s left" \
+                if done_work and left_work else ""
             _say(progress, f"[{done}/{total} tasks, {el:.0f} s{left}] {name}: {status}")
         done_parts = {}
         for subj, sub, seq_f, models_f, floor_f, mine in parts:

@@ -573,8 +573,13 @@ def run_file(exp: Experiment, run: RunSpec, seed: int) -> Path:
 
 # ------------------------------------------------------------------- steps
 def ensure_sequence(exp: Experiment, fresh: bool = False, progress: bool = True):
-    """Step 1: the sequence file, rendered from the scene if needed; returns ``(path, Sequence)``."""
-    from bpfsim.seqio import read_sequence
+    """Step 1: the sequence file, rendered from the scene if needed; returns ``(path, Sequence)``.
+
+    The sequence is opened with :func:`bpfsim.seqio.open_sequence`: frames are
+    decoded when first used (and then kept), so reusing it costs little and
+    tracking only the first ``frames`` decodes only those.
+    """
+    from bpfsim.seqio import open_sequence as read_sequence
 
     if exp.sequence is not None:
         _say(progress, f"[sequence] {exp.sequence} (given)")
@@ -1035,9 +1040,9 @@ def floor_step(exp: Experiment, seq: SequenceRef, models: ModelsRef | None, sequ
     if not exp.pca_floor:
         return None
     if sequence is None:
-        from bpfsim.seqio import read_sequence
+        from bpfsim.seqio import open_sequence
 
-        sequence = read_sequence(seq.path)
+        sequence = open_sequence(seq.path)
     floor = pca_floor(sequence, models.dir, frames=seq.n_frames, subject_clips=exp.subject_clips)
     _say(progress, f"[floor] PCA floor of {seq.path.name}: {floor:.1f} mm")
     return floor
@@ -1220,9 +1225,9 @@ def finish_experiment(exp: Experiment, seq: SequenceRef, models: ModelsRef | Non
     figs = []
     if figures:
         if sequence is None:
-            from bpfsim.seqio import read_sequence
+            from bpfsim.seqio import open_sequence
 
-            sequence = read_sequence(seq_path)
+            sequence = open_sequence(seq_path)
         _say(progress, f"[figures] {exp.output / 'figures'}")
         figs = write_figures(exp, logs, sequence, floor, summaries)
     _say(progress, f"[results] {files['results_md']}, {files['results_csv']}")
