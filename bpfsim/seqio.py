@@ -568,7 +568,8 @@ def _collect(path: Path, kinds) -> dict:
             gt_joints = np.full((F, 15, 3), np.nan)
             labels: list = [None] * F
             seen = {t: 0 for t in want}
-            for _schema, channel, message in reader.iter_messages(topics=want):
+            # in file order (no merge by log time): each message says its frame
+            for _schema, channel, message in reader.iter_messages(topics=want, log_time_order=False):
                 fr = message.sequence
                 if not 0 <= fr < F:
                     raise ValueError(f"{path}: {channel.topic}: frame {fr} outside 0..{F - 1}")
