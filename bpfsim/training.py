@@ -462,10 +462,7 @@ def cached_array(name: str, inputs, settings: str, compute: Callable[[], np.ndar
     ``cache``: True for :func:`default_cache_dir`, a folder, or False to compute
     without the cache.
     """
-    import bpfsim.bodyfit
-    import bpfsim.clipindex
-    import bpfsim.mocap
-    import tracker.dynamics
+    from importlib.util import find_spec     # the code's files, without importing it (bpfsim.mocap: ~0.5 s)
 
     if cache is False or cache is None:
         return compute()
@@ -474,9 +471,9 @@ def cached_array(name: str, inputs, settings: str, compute: Callable[[], np.ndar
     except (RuntimeError, KeyError):       # no home folder to find: no cache
         return compute()
     h = hashlib.sha256(settings.encode())
-    code = [Path(__file__), Path(tracker.dynamics.__file__), Path(bpfsim.bodyfit.__file__),
-            Path(bpfsim.clipindex.__file__)]
-    code += sorted(Path(bpfsim.mocap.__file__).parent.glob("*.py"))
+    code = [Path(__file__)] + [Path(find_spec(m).origin) for m in ("tracker.dynamics", "bpfsim.bodyfit",
+                                                                   "bpfsim.clipindex")]
+    code += sorted(Path(find_spec("bpfsim.mocap").origin).parent.glob("*.py"))
     for p in list(code) + list(inputs):
         h.update(Path(p).name.encode())
         h.update(Path(p).read_bytes())
