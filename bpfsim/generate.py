@@ -78,6 +78,9 @@ class GenerateStats:
         Frames in that first batch.
     processes : int
         Worker processes used (1: none, all in the calling process).
+    cpu_s : float
+        CPU time of the frame loop, s: the calling process's (all its threads) plus, with
+        worker processes, theirs while they made frames (their start-up excluded).
     stages : dict of str -> float
         Summed time spent in each stage of :data:`STAGES`, s (threads' times add up,
         so the sum can exceed ``wall_s``).
@@ -90,6 +93,7 @@ class GenerateStats:
     first_s: float = 0.0
     first_frames: int = 0
     processes: int = 1
+    cpu_s: float = 0.0
     stages: dict = field(default_factory=lambda: {s: 0.0 for s in STAGES})
     _lock: threading.Lock = field(default_factory=threading.Lock, repr=False, compare=False)
 
@@ -356,7 +360,9 @@ def _worker_chunk(job_path: str, backend: str, start: int, stop: int):
     job: _FrameJob = _WORKER["job"]
     renderer = _worker_renderer(backend)
     stats = GenerateStats()
+    c0 = time.process_time()
     out = [job.post(job.render(renderer, f, stats), f, stats) for f in range(start, stop)]
+    stats.stages["cpu"] = time.process_time() - c0
     return out, stats.stages
 
 
@@ -469,12 +475,13 @@ def generate(spec, out_path, *, frames: int | None = None, renderer=None, worker
                     stats.frames += len(encoded)
                     bar.update(len(encoded))
 
-                t_loop = time.perf_counter()
+                t_loop, c_loop = time.perf_counter(), time.process_time()
                 if pool is None:
                     _frames_here(job, F, renderer, spec.render.backend, workers, stats, write)
                 else:
                     _frames_in_processes(job, F, pool, n_proc, spec.render.backend, stats, write)
             stats.wall_s += time.perf_counter() - t_loop
+            stats.cpu_s += time.process_time() - c_loop
         finally:
             bar.close()
     finally:
@@ -484,15 +491,29 @@ def generate(spec, out_path, *, frames: int | None = None, renderer=None, worker
     return out_path
 
 
+def start_method() -> str:
+    """How :func:`generate` starts its worker processes: ``"fork"`` (instant; the children share
+    the modules already imported) unless this process has made a GL context -- a forked
+    child would inherit a half-copied llvmpipe -- then ``"spawn"`` (a fresh interpreter
+    that imports the stages: 1-2 s per worker)."""
+    import multiprocessing
+    import sys
+
+    backend = sys.modules.get("bpfsim.render.pyrender_backend")
+    if "fork" in multiprocessing.get_all_start_methods() and not (backend and backend.contexts_created()):
+        return "fork"
+    return "spawn"
+
+
 def _start_pool(n: int, backend: str):
-    """``n`` spawned worker processes, each already importing the stages (see :func:`_worker_warm`)."""
+    """``n`` worker processes, each already importing the stages (see :func:`_worker_warm`)."""
     import multiprocessing
     import os
     from concurrent.futures import ProcessPoolExecutor
 
     # llvmpipe's render threads: the processes share the cores (unless the user chose)
     lp = None if "LP_NUM_THREADS" in os.environ else str(max(1, available_cores() // n))
-    pool = ProcessPoolExecutor(max_workers=n, mp_context=multiprocessing.get_context("spawn"),
+    pool = ProcessPoolExecutor(max_workers=n, mp_context=multiprocessing.get_context(start_method()),
                                initializer=_worker_init, initargs=(lp,))
     for _ in range(n):
         pool.submit(_worker_warm, backend)
@@ -548,6 +569,7 @@ def _frames_in_processes(job: _FrameJob, F: int, pool, n_proc: int, backend: str
                 pending.append((a, pool.submit(_worker_chunk, job_path, backend, a, b)))
             a, fut = pending.popleft()
             encoded, stages = fut.result()
+            stats.cpu_s += stages.pop("cpu")
             for s, t in stages.items():
                 stats.add(s, t)
             write(a, encoded)

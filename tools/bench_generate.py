@@ -12,7 +12,8 @@ llvmpipe render threads, ``LP_NUM_THREADS``, read when a GL context is made: by 
 (``--runs`` rounds; each round calls :func:`bpfsim.generate.generate` on the first
 ``--frames`` frames of every scene with every ``--processes`` value in turn, into a
 temporary folder, so a noisy shared machine slows all settings alike; every call is
-complete and cold: scene load, worker start-up and GL contexts included) -> report.
+complete and cold, in a fresh ``python`` process of its own (as ``bpfsim generate`` runs):
+scene load, worker start-up and GL contexts included) -> report.
 
 Three rates per setting, each the median over the runs, a frame counting all its cameras:
 
@@ -25,7 +26,10 @@ Three rates per setting, each the median over the runs, a frame counting all its
 * ``fps_loop`` -- :attr:`GenerateStats.fps`: frames / the frame loop (after the load stage;
   worker start-up that outlasts the load is in it).
 
-Also the median time per frame of each stage, summed over threads and processes (so on
+and the whole child process's wall time (Python's start and imports added), the CPU time
+per frame summed over all processes and threads (start-up excluded:
+:attr:`GenerateStats.cpu_s`), and
+the median time per frame of each stage, summed over threads and processes (so on
 several cores they add up to more than the wall time per frame).  ``--processes 1`` is the
 in-process path (render here, ``--workers`` threads for the rest); ``--json`` prints one
 JSON object instead of the text report.
@@ -85,23 +89,52 @@ def lp_threads(cores: int, processes: int, chosen: int | None) -> str:
     return str(chosen if chosen is not None else max(1, cores // processes))
 
 
-def run(specs, args, cores: int) -> dict:
+def child(argv) -> int:
+    """One generate() call in this fresh process; prints its stats as JSON (see :func:`run`)."""
+    scene, out, frames, processes, workers = argv
     from bpfsim.generate import GenerateStats, generate
+    from bpfsim.scene import load_scene
 
-    out = {(spec.name, p): [] for spec in specs for p in args.processes}
+    stats = GenerateStats()
+    path = generate(load_scene(scene), out, frames=int(frames), workers=int(workers), processes=int(processes),
+                    stats=stats)
+    keep = ("frames", "cameras", "wall_s", "total_s", "first_s", "first_frames", "processes", "cpu_s")
+    print(json.dumps({**{k: getattr(stats, k) for k in keep}, "stages": stats.stages,
+                      "size_mb": path.stat().st_size / 1e6}))
+    return 0
+
+
+def one_run(spec_path: Path, out: Path, args, processes: int, cores: int):
+    """A fresh ``python`` running one generate() call (as ``bpfsim generate`` would); its stats."""
+    import subprocess
+    import time
+    from types import SimpleNamespace
+
+    from bpfsim.generate import GenerateStats
+
+    env = dict(os.environ, LP_NUM_THREADS=lp_threads(cores, processes, args.lp_threads))
+    t0 = time.perf_counter()
+    res = subprocess.run([sys.executable, __file__, "--child", str(spec_path), str(out), str(args.frames),
+                          str(processes), str(args.workers)], env=env, capture_output=True, text=True)
+    process_s = time.perf_counter() - t0
+    if res.returncode != 0:
+        raise SystemExit(f"bench_generate: the run failed:\n{res.stderr}")
+    d = json.loads(res.stdout.strip().splitlines()[-1])
+    stats = GenerateStats(**{k: v for k, v in d.items() if k not in ("stages", "size_mb")})
+    stats.stages.update(d["stages"])
+    return SimpleNamespace(stats=stats, size_mb=d["size_mb"], process_s=process_s)
+
+
+def run(specs, args, cores: int) -> dict:
+    out = {(spec.name, p): [] for spec, _ in specs for p in args.processes}
     with tempfile.TemporaryDirectory(prefix="bench_generate_") as tmp:
         for k in range(args.runs):
-            for spec in specs:
+            for spec, path in specs:
                 for p in args.processes:
-                    # the in-process path reads it at its first GL context; workers inherit it
-                    os.environ["LP_NUM_THREADS"] = lp_threads(cores, p, args.lp_threads)
-                    stats = GenerateStats()
-                    path = generate(spec, Path(tmp) / f"{spec.name}-{p}-{k}.mcap", frames=args.frames,
-                                    workers=args.workers, processes=p, stats=stats)
-                    stats.size_mb = path.stat().st_size / 1e6
-                    out[(spec.name, p)].append(stats)
-                    print(f"run {k + 1}/{args.runs} {spec.name} processes={p}: {stats.fps_total:.2f} frames/s "
-                          f"total, {stats.fps_steady:.2f} steady", file=sys.stderr)
+                    r = one_run(path, Path(tmp) / f"{spec.name}-{p}-{k}.mcap", args, p, cores)
+                    out[(spec.name, p)].append(r)
+                    print(f"run {k + 1}/{args.runs} {spec.name} processes={p}: {r.stats.fps_total:.2f} frames/s "
+                          f"total, {r.stats.fps_steady:.2f} steady, command {r.process_s:.1f} s", file=sys.stderr)
     return out
 
 
@@ -109,20 +142,24 @@ def summary(specs, results: dict, args, where: dict) -> dict:
     from bpfsim.generate import STAGES
     from bpfsim.scene import build_cameras
 
+    med = statistics.median
     scenes = {}
-    for spec in specs:
+    for spec, _ in specs:
         cams = build_cameras(spec.rig)
         settings = {}
         for p in args.processes:
             runs = results[(spec.name, p)]
+            st = [r.stats for r in runs]
             settings[str(p)] = {
                 "processes": p, "llvmpipe_threads": int(lp_threads(where["cores"], p, args.lp_threads)),
                 "worker_threads": args.workers if p == 1 else 0,
-                **{f"{r}_median": statistics.median(getattr(s, r) for s in runs) for r in RATES},
-                **{f"{r}_runs": [getattr(s, r) for s in runs] for r in RATES},
-                "startup_s_median": statistics.median(s.first_s for s in runs),
-                "stage_ms_per_frame": {st: statistics.median(s.per_frame_ms()[st] for s in runs) for st in STAGES},
-                "mcap_mb": statistics.median(s.size_mb for s in runs),
+                **{f"{r}_median": med(getattr(s, r) for s in st) for r in RATES},
+                **{f"{r}_runs": [getattr(s, r) for s in st] for r in RATES},
+                "command_s_median": med(r.process_s for r in runs),
+                "startup_s_median": med(s.first_s for s in st),
+                "cpu_ms_per_frame_median": med(1000.0 * s.cpu_s / s.frames for s in st),
+                "stage_ms_per_frame": {k: med(s.per_frame_ms()[k] for s in st) for k in STAGES},
+                "mcap_mb": med(r.size_mb for r in runs),
             }
         scenes[spec.name] = {"body": spec.body.model, "renderer": spec.render.backend, "frames": args.frames,
                              "cameras": len(cams), "width": cams[0].width, "height": cams[0].height,
@@ -145,18 +182,24 @@ def report(res: dict) -> None:
                   f"{s['startup_s_median']:.2f} s)")
             print(f"    {s['fps_steady_median']:6.2f} frames/s steady (runs: "
                   + ", ".join(f"{v:.2f}" for v in s["fps_steady_runs"]) + ")")
+            print(f"    whole command {s['command_s_median']:.1f} s ({r['frames'] / s['command_s_median']:.2f} frames/s "
+                  "with Python's start and imports)")
+            print(f"    CPU {s['cpu_ms_per_frame_median']:.1f} ms/frame (all processes and threads, start-up excluded)")
             print("    stage ms/frame: " + ", ".join(f"{st} {ms:.1f}" for st, ms in s["stage_ms_per_frame"].items())
                   + f"; MCAP {s['mcap_mb'] / r['frames']:.3f} MB/frame")
 
 
 def main(argv: list[str] | None = None) -> int:
+    argv = sys.argv[1:] if argv is None else argv
+    if argv[:1] == ["--child"]:
+        return child(argv[1:])
     args = parse_args(argv)
     os.environ.setdefault("OMP_NUM_THREADS", "1")
     os.environ.setdefault("OPENBLAS_NUM_THREADS", "1")
     where = pin(args.cores)                                             # setup
     from bpfsim.scene import load_scene
 
-    specs = [load_scene(path) for path in args.scene]
+    specs = [(load_scene(path), path) for path in args.scene]
     results = run(specs, args, where["cores"])                          # run
     res = summary(specs, results, args, where)                          # report
     if args.json:

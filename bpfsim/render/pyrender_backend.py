@@ -78,7 +78,7 @@ from .base import (BACKGROUND, SEGMENT_COLOURS, Renderer, Surface, body_transfor
                    check_surface_inputs, undistorted_grid, vertex_normals)
 
 __all__ = ["PyrenderRenderer", "opencv_to_opengl_pose", "frustum_mesh", "osmesa_library_available",
-           "import_pyrender"]
+           "import_pyrender", "contexts_created"]
 
 _HINT = ("the pyrender backend renders off-screen with OSMesa: install the OSMesa library "
          "(Debian/Ubuntu: apt-get install libosmesa6) and run with PYOPENGL_PLATFORM=osmesa")
@@ -349,6 +349,15 @@ def _linear_depth(window: np.ndarray, znear: float, zfar: float) -> np.ndarray:
     return depth
 
 
+#: GL contexts this process has created (a forked child must not inherit a live llvmpipe)
+_CONTEXTS_CREATED = 0
+
+
+def contexts_created() -> int:
+    """How many GL contexts this process has created so far (closed ones included)."""
+    return _CONTEXTS_CREATED
+
+
 class _View:
     """One GL context + scene for one canvas size."""
 
@@ -357,6 +366,8 @@ class _View:
 
         self.pyrender = pyrender
         self.size = size
+        global _CONTEXTS_CREATED
+        _CONTEXTS_CREATED += 1
         try:
             self.gl = pyrender.OffscreenRenderer(viewport_width=size[0], viewport_height=size[1])
         except Exception as exc:
