@@ -107,6 +107,7 @@ class RunConfig:
     subject_adapt_s: float = 2.0       # adaptive: time constant of the online adaptation, s
     init: str = "gt"                   # how the track starts: "gt" (true pose of frame 0) or "auto" (INITS)
     recover: bool = False              # hold while the person is absent, re-initialise when lost (tracker.health)
+    root_velocity_s: float = 0.0       # beyond the paper: window, s, of the root's velocity prediction (tracker.motion); 0: off
 
     def __post_init__(self):
         if self.method not in METHODS and not is_plugin(self.method):
@@ -136,6 +137,8 @@ class RunConfig:
         if not isinstance(self.recover, (bool, np.bool_)):
             raise ValueError(f"recover must be true or false, got {self.recover!r}")
         object.__setattr__(self, "recover", bool(self.recover))
+        if not (np.isfinite(self.root_velocity_s) and self.root_velocity_s >= 0):
+            raise ValueError(f"root_velocity_s must be >= 0 s (0: off), got {self.root_velocity_s!r}")
 
 
 @dataclass
@@ -330,6 +333,15 @@ def subject_mean_for(config: RunConfig, sequence, models, with_source: bool = Fa
 
 
 def _dynamics(config: RunConfig, sequence, training_P):
+    dyn = _method_dynamics(config, sequence, training_P)
+    if config.root_velocity_s > 0:
+        from tracker.motion import RootVelocity
+
+        dyn = RootVelocity.from_seconds(dyn, config.root_velocity_s, float(sequence.fps))
+    return dyn
+
+
+def _method_dynamics(config: RunConfig, sequence, training_P):
     if config.method == "apf":
         from tracker.dynamics import GaussianDynamics
 
