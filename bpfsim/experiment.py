@@ -119,6 +119,8 @@ File format
                                 #   evidence alone, tracker/init.py)
     recover = true              # optional: hold while hidden, re-initialise when lost (tracker/health.py;
                                 #   default false)
+    root_velocity_s = 0.33      # optional, beyond the paper: predict the root's ground position at the
+                                #   velocity of the last 0.33 s of estimates (tracker/motion.py; default 0: off)
 
 Paths naming inputs (``scene``, ``sequence``, ``models.dir``, the clips of
 ``models.activities``) are relative to the experiment file, or absolute.
@@ -202,6 +204,7 @@ class RunSpec:
     subject_mean: str = "auto"
     init: str = "gt"
     recover: bool = False
+    root_velocity_s: float = 0.0
     budget_of: str | None = None       # [budget]: the [[run]] label this run was expanded from
 
 
@@ -462,7 +465,7 @@ def parse_experiment(text: str, path, output: Path | None = None) -> Experiment:
     for k, r in enumerate(runs_raw):
         t = _Table(path, f"run[{k}]", r)
         t.check_keys({"label", "method", "particles", "layers", "survival", "terms", "noise_cov", "refine_layers",
-                      "subject_mean", "init", "recover"})
+                      "subject_mean", "init", "recover", "root_velocity_s"})
         label = t.name("label")
         if label in labels:
             raise t.error("label", f"{label!r} is used by an earlier run; labels must be distinct")
@@ -499,7 +502,8 @@ def parse_experiment(text: str, path, output: Path | None = None) -> Experiment:
         spec = RunSpec(label=label, method=method, particles=t.integer("particles", 40, lo=1),
                        layers=layers, survival=t.number("survival", 0.5, lo=0.0, hi=1.0),
                        terms=terms, noise_cov=noise_cov, refine_layers=refine,
-                       subject_mean=_subject_mean(t), init=init, recover=recover)
+                       subject_mean=_subject_mean(t), init=init, recover=recover,
+                       root_velocity_s=t.number("root_velocity_s", 0.0, lo=0.0, open_=False))
         if budget is None:
             runs.append(spec)
             continue
@@ -979,7 +983,8 @@ class TrackJob:
         return RunConfig(method=r.method, particles=r.particles, layers=r.layers, survival=r.survival,
                          seed=self.seed, models=str(models.dir) if models else None, terms=r.terms,
                          noise_cov=r.noise_cov, refine_layers=r.refine_layers, subject_mean=r.subject_mean,
-                         subject_clips=self.subject_clips, init=r.init, recover=r.recover)
+                         subject_clips=self.subject_clips, init=r.init, recover=r.recover,
+                         root_velocity_s=r.root_velocity_s)
 
 
 class RunsFailed(RuntimeError):
