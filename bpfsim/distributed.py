@@ -74,6 +74,8 @@ For example, with the project at ``/shared/bpf`` everywhere::
 
 Tasks also limit BLAS and numba to one thread themselves (threadpoolctl,
 ``numba.set_num_threads``), for workers started without those variables.
+A worker imports the project once, when it starts: restart the workers after
+the code changes, or their runs are those of the code they started with.
 """
 
 from __future__ import annotations

@@ -1,10 +1,10 @@
 """Benchmark an experiment's tracking runs: one process against dask.distributed workers.
 
     OMP_NUM_THREADS=1 OPENBLAS_NUM_THREADS=1 .venv/bin/python tools/bench_sweep.py
-        [--seeds 4] [--frames 120] [--particles 40] [--layers 5] [--workers 2] [--repeats 3] [--json]
+        [--seeds 4] [--frames 235] [--particles 40] [--layers 5] [--workers 2] [--repeats 3] [--json]
 
 The sweep: standard APF (diagonal P) and the HMM method, ``--particles`` x
-``--layers``, the first ``--frames`` frames of ``out/walk-s16.mcap`` (rendered
+``--layers``, the first ``--frames`` frames (default all 235) of ``out/walk-s16.mcap`` (rendered
 from ``scenes/walk-s16.toml`` first if missing), each with ``--seeds`` seeds:
 2 x seeds tracking runs (8 by default).  The sequence and the models (a walking
 model trained on CMU 35_01 and 07_01, 10 states) are made before any timing,
@@ -84,7 +84,7 @@ def load_average() -> list[float]:
 def main(argv=None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--seeds", type=int, default=4, help="seeds per run (2 runs: apf-diag, hmm-diag)")
-    ap.add_argument("--frames", type=int, default=120)
+    ap.add_argument("--frames", type=int, default=235, help="frames tracked per run (235: the whole walk)")
     ap.add_argument("--particles", type=int, default=40)
     ap.add_argument("--layers", type=int, default=5)
     ap.add_argument("--workers", type=int, default=2)
