@@ -418,7 +418,7 @@ def kernel_arrays(model: BodyModel) -> tuple:
     """The model as the compiled kernels take it (computed once per model and kept).
 
     Returns ``(rest (10, 3), clavicle (2, 3), hip (2, 3), hinge_kx (4, 3, 3),
-    hinge_kk (4, 3, 3), radii (10, 2), limits_lo (31,), limits_hi (31,),
+    hinge_kk (4, 3, 3), radii (10, 2), lengths (10,), limits_lo (31,), limits_hi (31,),
     pairs (P, 2) int64)``: ``hinge_kx`` is the cross-product matrix of each unit hinge
     axis and ``hinge_kk = kx @ kx`` (the Rodrigues terms of :func:`rot_axis`), ``pairs``
     is :data:`NON_ADJACENT`.
@@ -432,7 +432,8 @@ def kernel_arrays(model: BodyModel) -> tuple:
         kk = kx @ kx
         got = (np.ascontiguousarray(model.rest), np.ascontiguousarray(model.clavicle),
                np.ascontiguousarray(model.hip), kx, np.ascontiguousarray(kk),
-               np.ascontiguousarray(model.radii), np.ascontiguousarray(LIMITS[:, 0]),
+               np.ascontiguousarray(model.radii), np.ascontiguousarray(model.lengths),
+               np.ascontiguousarray(LIMITS[:, 0]),
                np.ascontiguousarray(LIMITS[:, 1]), np.ascontiguousarray(NON_ADJACENT, dtype=np.int64))
         _KERNEL_ARRAYS[model] = got
     return got
@@ -521,16 +522,33 @@ def _within_limits_one_impl(x, lo, hi):
     for i in range(x.shape[0]):
         a = x[i]
         if i >= 3:
-            a = (a + np.pi) % (2 * np.pi) - np.pi
+            # (a + pi) % 2 pi - pi, bit for bit; the modulo (a libm call) only when it
+            # is not the identity
+            y = a + np.pi
+            if not (y >= 0.0 and y < 2 * np.pi):
+                y = y % (2 * np.pi)
+            a = y - np.pi
         if not (a >= lo[i] and a <= hi[i]):
             return False
     return True
 
 
-def _intersecting_one_impl(start, end, radii, pairs, shrink):
-    """Whether any non-adjacent pair of cones overlaps (as intersecting, for one pose)."""
+def _intersecting_one_impl(start, end, radii, lengths, pairs, shrink):
+    """Whether any non-adjacent pair of cones overlaps (as intersecting, for one pose);
+    ``lengths`` (10,) are the cones' axis lengths, m (:attr:`BodyModel.lengths`)."""
     for k in range(pairs.shape[0]):
         i, j = pairs[k, 0], pairs[k, 1]
+        # quick rejection: every point of a cone's axis lies within half its length of
+        # the axis midpoint, so axes whose midpoints are further apart than the half
+        # lengths plus both (shrunk) largest radii cannot come close enough (a margin of
+        # 1e-9 keeps round-off from deciding)
+        mx = 0.5 * (start[i, 0] + end[i, 0] - start[j, 0] - end[j, 0])
+        my = 0.5 * (start[i, 1] + end[i, 1] - start[j, 1] - end[j, 1])
+        mz = 0.5 * (start[i, 2] + end[i, 2] - start[j, 2] - end[j, 2])
+        reach = (0.5 * (lengths[i] + lengths[j])
+                 + shrink * (max(radii[i, 0], radii[i, 1]) + max(radii[j, 0], radii[j, 1]))) * (1.0 + 1e-9)
+        if mx * mx + my * my + mz * mz > reach * reach:
+            continue
         d1x, d1y, d1z = end[i, 0] - start[i, 0], end[i, 1] - start[i, 1], end[i, 2] - start[i, 2]
         d2x, d2y, d2z = end[j, 0] - start[j, 0], end[j, 1] - start[j, 1], end[j, 2] - start[j, 2]
         rx, ry, rz = start[i, 0] - start[j, 0], start[i, 1] - start[j, 1], start[i, 2] - start[j, 2]
@@ -557,10 +575,11 @@ def _intersecting_one_impl(start, end, radii, pairs, shrink):
     return False
 
 
-def _forward_points_impl(x, rest, clav, hip, kx, kk, radii, lo, hi, pairs, shrink, start, end, ok):
+def _forward_points_impl(x, rest, clav, hip, kx, kk, radii, lengths, lo, hi, pairs, shrink, start, end, ok):
     for n in _prange(x.shape[0]):
         _forward_one(x[n], rest, clav, hip, kx, kk, start[n], end[n])
-        ok[n] = _within_limits_one(x[n], lo, hi) and not _intersecting_one(start[n], end[n], radii, pairs, shrink)
+        ok[n] = _within_limits_one(x[n], lo, hi) and not _intersecting_one(start[n], end[n], radii, lengths, pairs,
+                                                                            shrink)
 
 
 if _nb is not None:
@@ -588,5 +607,5 @@ def forward_points(model: BodyModel, x: np.ndarray, shrink: float = 0.8):
     x = np.ascontiguousarray(_as_batch(x))
     N = x.shape[0]
     start, end, ok = np.empty((N, 10, 3)), np.empty((N, 10, 3)), np.empty(N, np.bool_)
-    _forward_points_kernel(x, *kernel_arrays(model)[:6], *kernel_arrays(model)[6:], float(shrink), start, end, ok)
+    _forward_points_kernel(x, *kernel_arrays(model), float(shrink), start, end, ok)
     return start, end, ok

@@ -81,6 +81,10 @@ __all__ = ["Evidence", "SamplePattern", "log_weights", "errors", "errors_numpy",
            "coverage_errors_numpy", "log_weights_numpy", "SHRINK", "TERMS", "DEFAULT_TERMS", "FOREGROUND_STEP", "OUT_OF_VIEW_COST"]
 
 
+#: the sample arrays of a cone are padded to a multiple of this many samples (see SamplePattern)
+_SAMPLE_BLOCK = 8
+
+
 @dataclass(frozen=True)
 class SamplePattern:
     """Where on each cone the samples go.
@@ -105,13 +109,19 @@ class SamplePattern:
         ke = self.edge_s.size
         s = np.concatenate([np.repeat(self.edge_s, 2), np.repeat(self.sil_s, self.sil_u.size)])
         u = np.concatenate([np.tile([1.0, -1.0], ke), np.tile(self.sil_u, self.sil_s.size)])
-        object.__setattr__(self, "s", s)
-        object.__setattr__(self, "u", u)
+        n = s.size
+        pad = -n % _SAMPLE_BLOCK
+        object.__setattr__(self, "s", np.concatenate([s, np.full(pad, 0.5)]))
+        object.__setattr__(self, "u", np.concatenate([u, np.zeros(pad)]))
         object.__setattr__(self, "n_edge", 2 * ke)
+        object.__setattr__(self, "n_samples", n)
 
-    # s, u : (M,) ndarray -- every sample of one cone as (fraction along the axis, offset
-    #     across in radii), the n_edge = 2 Ke edge samples first (+1 then -1 side per
-    #     fraction), then the silhouette grid row by row: the order the kernels sum in
+    # s, u : (M',) ndarray -- every sample of one cone as (fraction along the axis, offset
+    #     across in radii): the n_edge = 2 Ke edge samples first (+1 then -1 side per
+    #     fraction), then the silhouette grid row by row (the order the kernels sum in), up
+    #     to n_samples; then padding to a multiple of _SAMPLE_BLOCK (points on the axis,
+    #     projected with the rest but never looked up: the compiled projection loop runs
+    #     on blocks of samples, and a remainder would run one sample at a time)
 
     @classmethod
     def default(cls, n_edge: int = 10, n_rows: int = 6, n_across: int = 3) -> "SamplePattern":
@@ -308,8 +318,9 @@ def errors(model: B.BodyModel, x: np.ndarray, evidence: Evidence,
     C, H, W = evidence.shape
     out_edge, out_sil = np.empty((N, C)), np.empty((N, C))
     _kernel(np.ascontiguousarray(pose.start), np.ascontiguousarray(pose.end), model.radii,
-            evidence.centres, evidence.R, evidence.t, evidence.K, evidence.dist, evidence.max_r2,
-            pattern.s, pattern.u, pattern.n_edge, evidence.edge, evidence.sil, COST_LUT, H, W, out_edge, out_sil)
+            evidence.R, evidence.t, evidence.K, evidence.dist, evidence.max_r2,
+            pattern.s, pattern.u, pattern.n_edge, pattern.n_samples, evidence.edge, evidence.sil, COST_LUT, H, W,
+            out_edge, out_sil)
     return out_edge, out_sil
 
 
@@ -340,8 +351,8 @@ def log_weights(model: B.BodyModel, x: np.ndarray, evidence: Evidence,
     possible, ll = np.empty(N, np.bool_), np.empty(N)
     edge, sil = np.empty((N, C)), np.empty((N, C))
     _loglik_kernel(x, *B.kernel_arrays(model), SHRINK,
-                   evidence.centres, evidence.R, evidence.t, evidence.K, evidence.dist, evidence.max_r2,
-                   pattern.s, pattern.u, pattern.n_edge, evidence.edge, evidence.sil, COST_LUT, H, W,
+                   evidence.R, evidence.t, evidence.K, evidence.dist, evidence.max_r2,
+                   pattern.s, pattern.u, pattern.n_edge, pattern.n_samples, evidence.edge, evidence.sil, COST_LUT, H, W,
                    "edge" in terms, "silhouette" in terms, start, end, possible, edge, sil, ll)
     if "coverage" in terms:
         pose = B.Pose(joints=None, start=start, end=end, frames=None)
@@ -487,20 +498,21 @@ def _axis_and_contour_dir_impl(start, end, centres, n, g, c):
     return ax, ay, az, ex / en, ey / en, ez / en
 
 
-def _particle_errors_impl(start, end, n, radii, centres, R, t, K, dist, max_r2, sample_s, sample_u, n_edge,
+def _particle_errors_impl(start, end, n, radii, R, t, K, dist, max_r2, sample_s, sample_u, n_edge, n_samples,
                           edge_map, sil_map, lut, H, W, out_edge, out_sil):
     """Edge and silhouette error of particle n (cones start[n], end[n]) in every camera:
     into out_edge[n, c], out_sil[n, c]; returns their sums over the cameras (in camera order).
 
-    ``sample_s, sample_u`` (M,) are the fraction along the axis and the offset across
-    (in radii) of each sample of a cone, its ``n_edge`` edge samples first
-    (:attr:`SamplePattern.s`)."""
+    ``sample_s, sample_u`` are the fraction along the axis and the offset across (in
+    radii) of each sample of a cone, its ``n_edge`` edge samples first, then the
+    silhouette samples up to ``n_samples``, then padding that is projected but never
+    looked up (:attr:`SamplePattern.s`)."""
     S = start.shape[1]
     C = R.shape[0]
-    M = sample_s.shape[0]
+    M = n_samples
     ne = S * n_edge
     ns = S * (M - n_edge)
-    pix = np.empty(M, np.int64)
+    pix = np.empty(sample_s.shape[0], np.int64)
     e_tot = 0.0
     s_tot = 0.0
     for c in range(C):
@@ -511,23 +523,30 @@ def _particle_errors_impl(start, end, n, radii, centres, R, t, K, dist, max_r2, 
         e_sum = 0.0
         s_sum = 0.0
         for g in range(S):
-            ax, ay, az, ex, ey, ez = _axis_and_contour_dir(start, end, centres, n, g, c)
             px, py, pz = start[n, g, 0], start[n, g, 1], start[n, g, 2]
-            # the cone's start, axis and contour direction in camera coordinates
+            ax, ay, az = end[n, g, 0] - px, end[n, g, 1] - py, end[n, g, 2] - pz
+            # the cone's start A, axis D and contour direction E in camera coordinates;
+            # E = R e, e = d x (camera centre - axis midpoint) normalised, is A x D normalised
+            # (R (p x q) = R p x R q, and the camera centre is the origin there)
             Ax = R[c, 0, 0] * px + R[c, 0, 1] * py + R[c, 0, 2] * pz + t[c, 0]
             Ay = R[c, 1, 0] * px + R[c, 1, 1] * py + R[c, 1, 2] * pz + t[c, 1]
             Az = R[c, 2, 0] * px + R[c, 2, 1] * py + R[c, 2, 2] * pz + t[c, 2]
             Dx = R[c, 0, 0] * ax + R[c, 0, 1] * ay + R[c, 0, 2] * az
             Dy = R[c, 1, 0] * ax + R[c, 1, 1] * ay + R[c, 1, 2] * az
             Dz = R[c, 2, 0] * ax + R[c, 2, 1] * ay + R[c, 2, 2] * az
-            Ex = R[c, 0, 0] * ex + R[c, 0, 1] * ey + R[c, 0, 2] * ez
-            Ey = R[c, 1, 0] * ex + R[c, 1, 1] * ey + R[c, 1, 2] * ez
-            Ez = R[c, 2, 0] * ex + R[c, 2, 1] * ey + R[c, 2, 2] * ez
+            Ex = Ay * Dz - Az * Dy
+            Ey = Az * Dx - Ax * Dz
+            Ez = Ax * Dy - Ay * Dx
+            en = (Ex * Ex + Ey * Ey + Ez * Ez) ** 0.5
+            ie = 1.0 / (en if en > 1e-12 else 1e-12)
+            Ex *= ie
+            Ey *= ie
+            Ez *= ie
             r0 = radii[g, 0]
             dr = radii[g, 1] - r0
             # every sample's nearest pixel (flat map index), or -1 out of view: written
             # without branches so that the compiler runs it on several samples at once
-            for k in range(M):
+            for k in range(sample_s.shape[0]):
                 s = sample_s[k]
                 w = sample_u[k] * (r0 + dr * s)
                 xc = (Ax + Dx * s) + Ex * w
@@ -535,8 +554,9 @@ def _particle_errors_impl(start, end, n, radii, centres, R, t, K, dist, max_r2, 
                 zc = (Az + Dz * s) + Ez * w
                 front = zc > 1e-6                  # in front of the camera
                 zs = zc if front else 1.0
-                x = xc / zs
-                y = yc / zs
+                iz = 1.0 / zs
+                x = xc * iz
+                y = yc * iz
                 r2 = x * x + y * y
                 radial = 1.0 + r2 * (k1 + r2 * (k2 + r2 * k3))
                 xd = x * radial + 2.0 * p1 * x * y + p2 * (r2 + 2.0 * x * x)
@@ -564,22 +584,23 @@ def _particle_errors_impl(start, end, n, radii, centres, R, t, K, dist, max_r2, 
     return e_tot, s_tot
 
 
-def _kernel_impl(start, end, radii, centres, R, t, K, dist, max_r2, sample_s, sample_u, n_edge,
+def _kernel_impl(start, end, radii, R, t, K, dist, max_r2, sample_s, sample_u, n_edge, n_samples,
                  edge_map, sil_map, lut, H, W, out_edge, out_sil):
     for n in _prange(start.shape[0]):
-        _particle_errors(start, end, n, radii, centres, R, t, K, dist, max_r2, sample_s, sample_u, n_edge,
+        _particle_errors(start, end, n, radii, R, t, K, dist, max_r2, sample_s, sample_u, n_edge, n_samples,
                          edge_map, sil_map, lut, H, W, out_edge, out_sil)
 
 
-def _loglik_impl(x, rest, clav, hip, kx, kk, radii, lo, hi, pairs, shrink,
-                 centres, R, t, K, dist, max_r2, sample_s, sample_u, n_edge, edge_map, sil_map, lut, H, W,
+def _loglik_impl(x, rest, clav, hip, kx, kk, radii, lengths, lo, hi, pairs, shrink,
+                 R, t, K, dist, max_r2, sample_s, sample_u, n_edge, n_samples, edge_map, sil_map, lut, H, W,
                  use_edge, use_sil, start, end, possible, out_edge, out_sil, out_ll):
     """The fused weighting kernel: x (N, 31) -> out_ll (N,), start/end (N, 10, 3), possible (N,)."""
     N = x.shape[0]
     C = R.shape[0]
     for n in _prange(N):
         _forward_one(x[n], rest, clav, hip, kx, kk, start[n], end[n])
-        ok = _within_limits_one(x[n], lo, hi) and not _intersecting_one(start[n], end[n], radii, pairs, shrink)
+        ok = _within_limits_one(x[n], lo, hi) and not _intersecting_one(start[n], end[n], radii, lengths, pairs,
+                                                                        shrink)
         possible[n] = ok
         if not ok:
             out_ll[n] = -np.inf
@@ -588,8 +609,8 @@ def _loglik_impl(x, rest, clav, hip, kx, kk, radii, lo, hi, pairs, shrink,
             out_ll[n] = 0.0
             continue
         # summed as log_weights always has: ll = 0 - sum_c edge_c - sum_c sil_c
-        e_tot, s_tot = _particle_errors(start, end, n, radii, centres, R, t, K, dist, max_r2, sample_s, sample_u,
-                                        n_edge, edge_map, sil_map, lut, H, W, out_edge, out_sil)
+        e_tot, s_tot = _particle_errors(start, end, n, radii, R, t, K, dist, max_r2, sample_s, sample_u,
+                                        n_edge, n_samples, edge_map, sil_map, lut, H, W, out_edge, out_sil)
         ll = 0.0
         if use_edge:
             ll -= e_tot

@@ -226,7 +226,10 @@ def test_log_weights_accepts_one_configuration_and_a_custom_pattern(regress_seq)
     one = log_weights(seq.body, x, ev)
     assert one.shape == (1,) and one[0] == log_weights(seq.body, x[None], ev)[0]
     dense = SamplePattern.default(n_edge=25, n_rows=9, n_across=5)
-    assert dense.s.shape == dense.u.shape == (2 * 25 + 9 * 5,) and dense.n_edge == 50
+    assert (dense.n_edge, dense.n_samples) == (50, 2 * 25 + 9 * 5) and dense.s.shape == dense.u.shape
+    assert dense.s.size >= dense.n_samples and dense.s.size % 8 == 0          # padded for the compiled loop
+    np.testing.assert_array_equal(dense.s[:50:2], dense.edge_s)
+    np.testing.assert_array_equal(dense.u[50:95].reshape(9, 5), np.tile(dense.sil_u, (9, 1)))
     np.testing.assert_allclose(log_weights(seq.body, x, ev, pattern=dense),
                                log_weights_numpy(seq.body, x, ev, pattern=dense), rtol=0, atol=1e-12)
     with pytest.raises(ValueError, match=r"\(N, 31\)"):
