@@ -1,10 +1,14 @@
-"""Sequence files: one MCAP per rendered sequence, written atomically, read back whole.
+"""Sequence files: one MCAP per rendered sequence, written atomically, read back whole or lazily.
 
 A *sequence* is what the harness hands the tracker: the calibrated cameras, the
 subject's body model, and per frame the images, silhouettes and edge maps of every
 camera plus the ground truth. :class:`SequenceWriter` writes it, :func:`read_sequence`
-loads it into a :class:`Sequence` with every array in memory (the tracker preloads
-before it is timed).
+loads it into a :class:`Sequence` with every array in memory, and
+:func:`open_sequence` -- what ``bpfsim track`` uses -- reads the metadata and ground
+truth and decodes each frame's silhouettes and edge maps only when it is asked for
+(:class:`LazyFrames`), the next few ahead on a background thread, so that tracking
+starts at once and a short run decodes only what it tracks.  Grey PNGs are decoded
+by :mod:`bpfsim.png` (OpenCV for everything else).
 
 File layout
 -----------
