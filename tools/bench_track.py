@@ -1,17 +1,22 @@
 """Benchmark the tracker: likelihood evaluations per second and frames per second.
 
     .venv/bin/python tools/bench_track.py [--sequence SEQ.mcap] [--particles 40] [--layers 5]
-                                          [--terms edge,silhouette,coverage]
+                                          [--terms edge,silhouette,coverage] [--threads N] [--json]
 
 Without ``--sequence`` it generates ``scenes/walk-s16.toml`` into ``out/``
 first (once).  Prints the median over ``--runs`` runs of: the weighting
 function alone (log_weights on N particles, all cameras), and a whole
-standard-APF run (filter wall time per frame, evidence decoding excluded).
+standard-APF run through ``bpfsim.tracking.track_sequence`` (filter wall time
+per frame, evidence decoding excluded), with ``--threads`` numba threads
+(default: numba's, one per allowed CPU).  ``tools/bench_likelihood.py``
+measures the evaluation per particle at 40 and 4000 particles and the bare
+filter step on 1 and 2 threads.
 """
 
 from __future__ import annotations
 
 import argparse
+import json
 import statistics
 import sys
 import time
@@ -62,12 +67,26 @@ def main(argv=None) -> int:
     ap.add_argument("--frames", type=int, default=120)
     ap.add_argument("--runs", type=int, default=5)
     ap.add_argument("--terms", default="edge,silhouette", help="weighting terms (tracker.weighting.TERMS)")
+    ap.add_argument("--threads", type=int, default=None, help="numba threads (default: numba's)")
+    ap.add_argument("--json", action="store_true", help="print one JSON object instead of text")
     a = ap.parse_args(argv)
+    import numba
+
+    if a.threads is not None:
+        numba.set_num_threads(a.threads)
     terms = tuple(a.terms.split(","))
     path, seq = load(a.sequence)
     C = len(seq.cameras)
     ev = [bench_likelihood(seq, a.particles, terms) for _ in range(a.runs)]
     fps = [bench_run(seq, a.particles, a.layers, a.frames, seed=s, terms=terms) for s in range(a.runs)]
+    if a.json:
+        print(json.dumps({"sequence": path.name, "cameras": C, "terms": list(terms), "threads": numba.get_num_threads(),
+                          "runs": a.runs, "evaluations_per_s": {"median": statistics.median(ev), "runs": ev,
+                                                                 "particles_per_call": a.particles},
+                          "frames_per_s": {"median": statistics.median(fps), "runs": fps, "particles": a.particles,
+                                           "layers": a.layers, "frames": a.frames}}, indent=1))
+        return 0
+    print(f"numba threads: {numba.get_num_threads()}")
     print(f"sequence {path.name}: {C} cameras, {seq.cameras[0].width} x {seq.cameras[0].height} px; "
           f"terms {'+'.join(terms)}")
     print(f"likelihood evaluations/s ({a.particles} particles per call): median {statistics.median(ev):,.0f} "
