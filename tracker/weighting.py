@@ -64,8 +64,24 @@ A cone with an end behind a camera covers nothing there.  Ask for it with
 ``terms=("edge", "silhouette", "coverage")``; :data:`DEFAULT_TERMS` is the
 paper's pair.
 
-Everything is vectorised over particles x cameras x sample points: one call
-is a few array operations on ``(C, N, 10, K)`` stacks.
+How it is computed
+------------------
+:func:`log_weights` is one compiled (numba) kernel over all particles, split
+across numba's threads (``prange``): per particle the joint limits, forward
+kinematics (:func:`tracker.body.forward_points`'s per-configuration code),
+the intersection test and, for a possible pose only, both error terms.  Each
+particle is computed alone, so the result does not depend on the number of
+threads.  What is projected: a cone's samples are ``a + s d + u r(s) e``, and
+the world-to-camera map is affine, so per cone and camera only its start,
+axis and contour direction are moved into camera coordinates; each sample is
+then interpolated there exactly and costs the perspective divide, the
+distortion polynomial and one lookup (PARSEC bodytrack instead projects the
+outline's 4 corners and interpolates in the distorted image, an approximation
+with these lenses' k1 = -0.15).  The NumPy reference implementations
+(:func:`log_weights_numpy`, :func:`errors_numpy`, :func:`coverage_errors_numpy`)
+build ``(C, N, 10, K)`` stacks and give the same numbers to round-off; tests
+check that they do.  Cost per configuration (4 cameras, 1520 samples, one
+thread, ``tools/bench_likelihood.py``): about 7-8 us of CPU time.
 """
 
 from __future__ import annotations
@@ -457,20 +473,32 @@ def coverage_errors(model: B.BodyModel, x: np.ndarray, evidence: Evidence,
 # depends on how many threads there are).  ``errors`` and ``errors_numpy`` must agree;
 # a test checks they do.
 #
-# Where the time goes, and what is projected.  A cone's sample points are
-# ``a + s d + u r(s) e`` (axis start a, axis d, contour direction e, radius r(s) =
-# r0 + s (r1 - r0)), and the world -> camera map ``X -> R X + t`` is affine, so a
-# sample's camera coordinates are ``A + s D + u r(s) E`` with ``A = R a + t``,
-# ``D = R d``, ``E = R e`` computed once per cone and camera: the sample points are
-# interpolated exactly in camera coordinates, and each one costs only the
-# perspective divide, the lens-distortion polynomial and one lookup.  (Projecting
-# the outline's corners and interpolating in the distorted image, as PARSEC
-# bodytrack does, would be an approximation: these lenses have k1 = -0.15.)
+# What is projected.  A cone's sample points are ``a + s d + u r(s) e`` (axis start a,
+# axis d, contour direction e, radius r(s) = r0 + s (r1 - r0)), and the world -> camera
+# map ``X -> R X + t`` is affine, so a sample's camera coordinates are
+# ``A + s D + u r(s) E`` with ``A = R a + t``, ``D = R d`` and ``E = R e`` computed
+# once per cone and camera (``E`` as ``A x D`` normalised: rotations keep cross
+# products, and the camera centre is the origin of camera coordinates).  The samples
+# are thus interpolated exactly in camera coordinates, and each costs only the
+# perspective divide, the lens-distortion polynomial and one lookup.  (Projecting the
+# outline's corners and interpolating in the distorted image, as PARSEC bodytrack
+# does, would be an approximation: these lenses have k1 = -0.15.)
 #
-# ``log_weights`` with the default terms runs one fused kernel, ``_loglik_kernel``:
-# per particle the joint limits, forward kinematics and the intersection test
-# (:mod:`tracker.body`'s compiled per-configuration functions), and, only for a
-# possible pose, both error terms; an impossible pose costs no image lookups.
+# How it is made fast (CPU time per configuration, 1 thread, 4 cameras, 1520 samples):
+# * the projection of a cone's samples is one loop without branches (selects instead
+#   of ifs), which LLVM turns into SIMD code over 4 samples at a time; the lookups and
+#   sums follow in a second, scalar loop, in the order the reference sums in (about
+#   2x faster than one sample at a time);
+# * no numba function taking arrays is called per sample or per cone: each such call
+#   costs two atomic reference-count updates per array argument, which in the inner
+#   loop cost more than the arithmetic (10 atomics per sample made it 5x slower);
+# * ``fastmath={"contract"}`` only: a * b + c as one fused instruction (one rounding
+#   instead of two, nothing reordered), about 15 % faster.
+#
+# ``log_weights`` runs one fused kernel, ``_loglik_kernel``: per particle the joint
+# limits, forward kinematics and the intersection test (:mod:`tracker.body`'s compiled
+# per-configuration functions), and, only for a possible pose, both error terms; an
+# impossible pose costs no image lookups.
 
 try:
     import numba as _nb
