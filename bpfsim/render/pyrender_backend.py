@@ -196,6 +196,20 @@ class _Optics:
     cx: float
     cy: float
     maps: tuple | None
+    blocks: tuple | None = None
+
+    def affected(self, box) -> tuple:
+        """Output rows ``r0:r1`` and columns ``c0:c1`` covering every pixel whose bilinear sample
+        touches the canvas box ``(x, y, w, h)`` (GL rows), from the per-block map bounds."""
+        x, y, w, h = box
+        if w == 0 or h == 0:
+            return 0, 0, 0, 0
+        x0, x1, y0, y1, b = self.blocks
+        hit = (x1 >= x) & (x0 <= x + w - 1) & (y1 >= y) & (y0 <= y + h - 1)
+        rows, cols = np.flatnonzero(hit.any(axis=1)), np.flatnonzero(hit.any(axis=0))
+        if rows.size == 0:
+            return 0, 0, 0, 0
+        return rows[0] * b, (rows[-1] + 1) * b, cols[0] * b, (cols[-1] + 1) * b
 
 
 def _make_optics(cam: Camera, max_margin: float = 0.5) -> _Optics:
@@ -219,7 +233,24 @@ def _make_optics(cam: Camera, max_margin: float = 0.5) -> _Optics:
     # rows of the maps count from the canvas's bottom: they sample GL's bottom-up buffer directly
     m1, m2 = cv2.convertMaps((mu + left).astype(np.float32), ((Hc - 1) - (mv + top)).astype(np.float32),
                              cv2.CV_16SC2)
-    return _Optics((W + left + right, Hc), fx, fy, K[0, 2] + left + 0.5, K[1, 2] + top + 0.5, (m1, m2))
+    return _Optics((W + left + right, Hc), fx, fy, K[0, 2] + left + 0.5, K[1, 2] + top + 0.5, (m1, m2),
+                   _map_blocks(m1))
+
+
+#: output block size (px) of the remap's bounds (see :func:`_map_blocks`)
+REMAP_BLOCK = 16
+
+
+def _map_blocks(m1: np.ndarray, b: int = REMAP_BLOCK) -> tuple:
+    """Per ``b x b`` block of output pixels, the canvas pixels its bilinear samples can touch:
+    ``(x_min, x_max, y_min, y_max, b)``, each ``(H / b, W / b)`` (rounded up), from the integer
+    part of the fixed-point map (a sample at ``(x, y)`` reads ``x .. x + 1``, ``y .. y + 1``)."""
+    H, W = m1.shape[:2]
+    nh, nw = -(-H // b), -(-W // b)
+    pad = np.pad(m1.astype(np.int32), ((0, nh * b - H), (0, nw * b - W), (0, 0)), mode="edge")
+    blk = pad.reshape(nh, b, nw, b, 2)
+    lo, hi = blk.min(axis=(1, 3)), blk.max(axis=(1, 3)) + 1
+    return lo[..., 0], hi[..., 0], lo[..., 1], hi[..., 1], b
 
 
 class _ContextProgramCache:
@@ -381,6 +412,9 @@ class _View:
         if self.raw:
             self.gl._renderer.read_depth_buf, self.gl._renderer.read_color_buf = _raw_readers(self.gl._renderer,
                                                                                               self.buffers)
+        self.background = renderer.background.astype(np.uint8)
+        self.plain_background = None
+        self.box = (0, 0, 0, 0)
         bg = np.append(renderer.background / 255.0, 1.0)
         self.scene = pyrender.Scene(bg_color=bg, ambient_light=np.full(3, renderer.ambient))
         self.camera = pyrender.IntrinsicsCamera(fx=1.0, fy=1.0, cx=0.0, cy=0.0,
@@ -413,7 +447,11 @@ class _View:
             np.copyto(window, np.where(self._linear > 0, np.float32(0.0), np.float32(1.0)))
             colour, depth = rgba, window
         # the body is where a fragment was drawn (window depth < 1): alpha 255 there
-        cv2.mixChannels([cv2.compare(depth, 1.0, cv2.CMP_LT)], [colour], [0, 3])
+        mask = cv2.compare(depth, 1.0, cv2.CMP_LT)
+        cv2.mixChannels([mask], [colour], [0, 3])
+        self.box = cv2.boundingRect(mask)           # (x, y, w, h) of the body, GL rows; w = 0: none
+        if self.plain_background is None:           # once: is everything else the clear colour?
+            self.plain_background = bool(np.all(colour[mask == 0][:, :3] == self.background))
         return colour, depth
 
     def linear_depth(self, window: np.ndarray) -> np.ndarray:
@@ -644,7 +682,7 @@ class PyrenderRenderer(Renderer):
                 np.greater_equal(rgba[::-1, :, 3], 128, out=sils[ci])
                 if with_depth:
                     depths[ci] = depth_up[::-1]
-            else:
+            elif not view.plain_background:   # pragma: no cover - a clear colour GL did not store exactly
                 # the remap maps are built bottom-up: they undo GL's row order too
                 out = cv2.remap(rgba, opt.maps[0], opt.maps[1], cv2.INTER_LINEAR,
                                 borderMode=cv2.BORDER_CONSTANT, borderValue=border)
@@ -653,6 +691,24 @@ class PyrenderRenderer(Renderer):
                 if with_depth:
                     depths[ci] = cv2.remap(depth_up, opt.maps[0], opt.maps[1], cv2.INTER_NEAREST,
                                            borderMode=cv2.BORDER_CONSTANT, borderValue=0.0)
+            else:
+                # Only the output pixels whose samples can touch the body are remapped; every
+                # other one interpolates background (or the border, also background) alone,
+                # and the fixed-point weights sum to exactly 1: it is the background colour.
+                images[ci] = view.background
+                sils[ci] = False
+                if with_depth:
+                    depths[ci] = 0.0
+                r0, r1, c0, c1 = opt.affected(view.box)
+                if r1 > r0:
+                    m1, m2 = opt.maps[0][r0:r1, c0:c1], opt.maps[1][r0:r1, c0:c1]
+                    out = cv2.remap(rgba, m1, m2, cv2.INTER_LINEAR, borderMode=cv2.BORDER_CONSTANT,
+                                    borderValue=border)
+                    images[ci, r0:r1, c0:c1] = cv2.cvtColor(out, cv2.COLOR_RGBA2RGB)
+                    sils[ci, r0:r1, c0:c1] = out[:, :, 3] >= 128
+                    if with_depth:
+                        depths[ci, r0:r1, c0:c1] = cv2.remap(depth_up, m1, m2, cv2.INTER_NEAREST,
+                                                             borderMode=cv2.BORDER_CONSTANT, borderValue=0.0)
             t_gl += t1 - t0
             t_remap += time.perf_counter() - t1
         self.last_timing = {"render": t_gl, "remap": t_remap}
