@@ -124,8 +124,9 @@ def test_track_command_passes_its_settings(regress_seq, tmp_path, capsys):
     assert not (tmp_path / "bad.mcap").exists()
 
 
-def test_same_seed_same_run_whatever_the_thread_count(regress_seq, P):
-    """The filter's particles are split across numba's threads; 1 and 2 threads give the same bits."""
+def test_same_seed_same_run_whatever_the_thread_count(regress_seq, P, tmp_path):
+    """The filter's particles are split across numba's threads; 1 and 2 threads give the same bits,
+    and the same run file."""
     from functools import partial
 
     import numba
@@ -144,8 +145,12 @@ def test_same_seed_same_run_whatever_the_thread_count(regress_seq, P):
             pf = AnnealedPF(GaussianDynamics(P), 40, 5, 0.5, "systematic", np.random.default_rng(9))
             pf.start(seq.gt_config[0])
             runs[k] = [pf.step(partial(log_weights, seq.body, evidence=ev)) for ev in evs]
+            run_tracking(seq.path, tmp_path / f"{k}.mcap", method="apf", particles=30, layers=4, seed=4, frames=8,
+                         sequence=seq, terms=["edge", "silhouette", "coverage"])
     finally:
         numba.set_num_threads(before)
+    strip = lambda fr: [{k: v for k, v in f.items() if k != "seconds"} for f in fr]
+    assert strip(read_run(tmp_path / "1.mcap").frames) == strip(read_run(tmp_path / "2.mcap").frames)
     for a, b in zip(runs[1], runs[2]):
         for key in ("estimate", "ess", "beta", "max_loglik", "share"):
             np.testing.assert_array_equal(getattr(a, key), getattr(b, key))
