@@ -15,6 +15,12 @@ Usage::
 
     PYOPENGL_PLATFORM=osmesa .venv/bin/python tools/bench_render.py [--frames 60] [--repeats 5]
         [--backend pyrender|fake] [--shading pbr|flat] [--png fast|default] [--png-level 1]
+    tools/run python tools/bench_render.py --png-study [--frames 30 --repeats 5] [--json]
+
+``--png-study`` renders the frames once and compares PNG settings for the colour image,
+the silhouette and the edge map (:func:`png_study_settings`; "seqio" is what
+:func:`bpfsim.seqio.encode_png` does now): median CPU time per frame (all cameras, one
+thread), size per frame, and whether each decodes back to the same pixels.
 """
 
 from __future__ import annotations
@@ -121,6 +127,58 @@ def run_once(renderer, model, xs, cameras, png: tuple) -> dict:
     return res
 
 
+#: PNG settings compared by ``--png-study``: name -> (colour image params, silhouette params, edge-map params);
+#: "seqio" is what bpfsim.seqio.encode_png uses now
+def png_study_settings() -> dict:
+    from bpfsim.seqio import PNG_PARAMS
+
+    c = cv2
+    none_rle = [c.IMWRITE_PNG_COMPRESSION, 1, c.IMWRITE_PNG_FILTER, c.IMWRITE_PNG_FILTER_NONE,
+                c.IMWRITE_PNG_STRATEGY, c.IMWRITE_PNG_STRATEGY_RLE]
+    return {
+        "seqio": (list(PNG_PARAMS), list(PNG_PARAMS), list(PNG_PARAMS)),
+        "level 1, libpng default filters": ([c.IMWRITE_PNG_COMPRESSION, 1],) * 3,
+        "image UP level 1; maps NONE + RLE": ([c.IMWRITE_PNG_COMPRESSION, 1, c.IMWRITE_PNG_FILTER,
+                                               c.IMWRITE_PNG_FILTER_UP], none_rle, none_rle),
+        "image UP + RLE level 2; maps NONE + RLE": ([c.IMWRITE_PNG_COMPRESSION, 2, c.IMWRITE_PNG_FILTER,
+                                                     c.IMWRITE_PNG_FILTER_UP, c.IMWRITE_PNG_STRATEGY,
+                                                     c.IMWRITE_PNG_STRATEGY_RLE], none_rle, none_rle),
+        "image SUB level 1; maps NONE + RLE": ([c.IMWRITE_PNG_COMPRESSION, 1, c.IMWRITE_PNG_FILTER,
+                                                c.IMWRITE_PNG_FILTER_SUB], none_rle, none_rle),
+    }
+
+
+def png_study(renderer, model, xs, cameras, repeats: int) -> dict:
+    """Encode time (ms per frame, all cameras, one thread) and size of every setting; lossless check."""
+    from bpfsim.evidence import silhouette_and_edges
+
+    cv2.setNumThreads(1)
+    frames = []
+    for x in xs:
+        out = renderer.render(model, x, cameras)
+        sil, edges = silhouette_and_edges(out["image"], out["silhouette"])
+        frames.append([(cv2.cvtColor(im, cv2.COLOR_RGB2BGR), s, e) for im, s, e in zip(out["image"], sil, edges)])
+    res = {}
+    for name, params in png_study_settings().items():
+        times, size, lossless = {k: [] for k in ("image", "silhouette", "edges")}, dict.fromkeys(("image", "silhouette", "edges"), 0), True
+        for r in range(repeats):
+            for kind_i, kind in enumerate(("image", "silhouette", "edges")):
+                t0 = time.process_time()
+                bufs = [cv2.imencode(".png", cams[kind_i], params[kind_i])[1] for fr in frames for cams in fr]
+                times[kind].append(time.process_time() - t0)
+                if r == 0:
+                    size[kind] = sum(b.size for b in bufs)
+                    lossless &= all(np.array_equal(cv2.imdecode(b, cv2.IMREAD_UNCHANGED), cams[kind_i])
+                                    for b, cams in zip(bufs, (c for fr in frames for c in fr)))
+        n = len(frames)
+        res[name] = {"ms_per_frame": {k: 1000.0 * statistics.median(v) / n for k, v in times.items()},
+                     "kib_per_frame": {k: v / 1024 / n for k, v in size.items()}, "lossless": bool(lossless),
+                     "params": {k: list(map(int, p)) for k, p in zip(("image", "silhouette", "edges"), params)}}
+        res[name]["ms_per_frame"]["total"] = sum(res[name]["ms_per_frame"].values())
+        res[name]["kib_per_frame"]["total"] = sum(res[name]["kib_per_frame"].values())
+    return res
+
+
 def main(argv: list[str] | None = None) -> int:
     p = argparse.ArgumentParser(prog="bench_render", description=__doc__.splitlines()[0])
     p.add_argument("--frames", type=int, default=60, help="frames per run (default 60)")
@@ -132,6 +190,10 @@ def main(argv: list[str] | None = None) -> int:
                    help="PNG filter settings (see png_params; default fast)")
     p.add_argument("--width", type=int, default=656)
     p.add_argument("--height", type=int, default=490)
+    p.add_argument("--png-study", action="store_true",
+                   help="instead: PNG settings of the three image kinds compared on rendered frames "
+                        "(CPU ms per frame on one thread, KiB per frame, lossless round trip)")
+    p.add_argument("--json", action="store_true", help="with --png-study: print one JSON object")
     args = p.parse_args(argv)
     if args.frames < 1 or args.repeats < 1:
         p.error("--frames and --repeats must be >= 1")
@@ -146,6 +208,22 @@ def main(argv: list[str] | None = None) -> int:
     print(f"rig: {len(cameras)} cameras {args.width} x {args.height}; backend {args.backend}"
           + (f" ({args.shading})" if args.backend == "pyrender" else "")
           + f"; LP_NUM_THREADS={os.environ.get('LP_NUM_THREADS', '(default)')}; PNG {args.png}, level {args.png_level}")
+    if args.png_study:
+        import json
+
+        with make_renderer(args.backend, **kw) as renderer:
+            res = png_study(renderer, model, xs, cameras, args.repeats)
+        if args.json:
+            print(json.dumps({"frames": args.frames, "repeats": args.repeats, "cameras": len(cameras),
+                              "width": args.width, "height": args.height, "settings": res}, indent=1))
+        else:
+            for name, r in res.items():
+                ms, kib = r["ms_per_frame"], r["kib_per_frame"]
+                print(f"{name:42s} {ms['total']:5.1f} ms/frame (image {ms['image']:.1f}, silhouette "
+                      f"{ms['silhouette']:.1f}, edges {ms['edges']:.1f}); {kib['total']:5.0f} KiB/frame (image "
+                      f"{kib['image']:.0f}, silhouette {kib['silhouette']:.0f}, edges {kib['edges']:.0f}); "
+                      f"lossless {r['lossless']}")
+        return 0
     runs = []
     with make_renderer(args.backend, **kw) as renderer:
         renderer.render(model, xs[0], cameras)  # warm-up: GL contexts, shaders, remap maps
