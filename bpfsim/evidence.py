@@ -41,6 +41,7 @@ from __future__ import annotations
 
 import functools
 import math
+import threading
 from dataclasses import asdict, dataclass
 
 import cv2
@@ -157,18 +158,33 @@ class EvidenceSpec:
         return asdict(self)
 
 
+#: per-thread scratch images of :func:`_edge_map_one` (freshly allocated ~1.3 MB float images
+#: cost more than the filters themselves: page faults on every call)
+_SCRATCH = threading.local()
+
+
+def _scratch(shape) -> tuple:
+    """Three float32 scratch images of ``shape`` for this thread (reused from call to call)."""
+    buf = getattr(_SCRATCH, "buf", None)
+    if buf is None or buf[0].shape != shape:
+        buf = _SCRATCH.buf = tuple(np.empty(shape, np.float32) for _ in range(3))
+    return buf
+
+
 def _edge_map_one(grey: np.ndarray, thr8: float, kernel: np.ndarray, gain: float,
                   pre_blur: float = 0.0) -> np.ndarray:
     if pre_blur > 0:
         grey = cv2.GaussianBlur(grey, (0, 0), pre_blur, borderType=cv2.BORDER_REPLICATE)
-    gx = cv2.Sobel(grey, cv2.CV_32F, 1, 0, ksize=3)
-    gy = cv2.Sobel(grey, cv2.CV_32F, 0, 1, ksize=3)
+    gx, gy, smooth = _scratch(grey.shape)
+    cv2.Sobel(grey, cv2.CV_32F, 1, 0, dst=gx, ksize=3)
+    cv2.Sobel(grey, cv2.CV_32F, 0, 1, dst=gy, ksize=3)
     # (gx/8)^2 + (gy/8)^2 >= thr  <=>  gx^2 + gy^2 >= 64 thr ; kept as float 0/1
-    mag = cv2.magnitude(gx, gy)
-    binary = (mag >= thr8).astype(np.float32)
+    mag = cv2.magnitude(gx, gy, magnitude=smooth)
+    binary = gx
+    np.copyto(binary, mag >= thr8)
     binary[0, :] = binary[-1, :] = 0.0
     binary[:, 0] = binary[:, -1] = 0.0
-    smooth = cv2.sepFilter2D(binary, cv2.CV_32F, kernel, kernel, borderType=cv2.BORDER_CONSTANT)
+    cv2.sepFilter2D(binary, cv2.CV_32F, kernel, kernel, dst=smooth, borderType=cv2.BORDER_CONSTANT)
     return cv2.convertScaleAbs(smooth, alpha=255.0 * gain)  # rounds and saturates to [0, 255]
 
 
@@ -239,5 +255,5 @@ def silhouette_and_edges(image: np.ndarray, silhouette: np.ndarray, *, threshold
     if silhouette.shape != image.shape[:-1]:
         raise ValueError(f"silhouette_and_edges: silhouette shape {silhouette.shape} does not match "
                          f"image shape {image.shape}")
-    sil = np.where(silhouette.astype(bool), np.uint8(255), np.uint8(0))
+    sil = silhouette.astype(bool, copy=False).view(np.uint8) * np.uint8(255)    # 255 / 0
     return sil, edge_map(image, threshold=threshold, sigma=sigma, ksize=ksize, pre_blur=pre_blur)
