@@ -547,7 +547,8 @@ def _particle_errors_impl(start, end, n, radii, R, t, K, dist, max_r2, sample_s,
         k1, k2, p1, p2, k3 = dist[c, 0], dist[c, 1], dist[c, 2], dist[c, 3], dist[c, 4]
         fx, skew, cx, fy, cy = K[c, 0, 0], K[c, 0, 1], K[c, 0, 2], K[c, 1, 1], K[c, 1, 2]
         mr2 = max_r2[c]
-        base = c * H * W
+        base_f = float(c * H * W)
+        Wf = float(W)
         e_sum = 0.0
         s_sum = 0.0
         for g in range(S):
@@ -592,10 +593,8 @@ def _particle_errors_impl(start, end, n, radii, R, t, K, dist, max_r2, sample_s,
                 u = np.rint(fx * xd + skew * yd + cx)
                 v = np.rint(fy * yd + cy)
                 ok = front & (r2 <= mr2) & (u >= 0.0) & (u < W) & (v >= 0.0) & (v < H)
-                u = u if ok else 0.0
-                v = v if ok else 0.0
-                i = base + int(v) * W + int(u)
-                pix[k] = i if ok else -1
+                # the flat index, exact in floating point (< 2^53), converted once
+                pix[k] = int((base_f + v * Wf + u) if ok else -1.0)
             # a sample out of view costs OUT_OF_VIEW_COST
             for k in range(n_edge):
                 i = pix[k]
