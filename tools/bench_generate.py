@@ -15,6 +15,10 @@ temporary folder, so a noisy shared machine slows all settings alike; every call
 complete and cold, in a fresh ``python`` process of its own (as ``bpfsim generate`` runs):
 scene load, worker start-up and GL contexts included) -> report.
 
+``--baseline DIR`` adds one more setting: the same call with the code of another checkout
+(``PYTHONPATH=DIR``, e.g. ``git worktree add --detach /tmp/g-base COMMIT``), in-process
+with ``--workers`` threads, for before/after figures from the same run.
+
 Three rates per setting, each the median over the runs, a frame counting all its cameras:
 
 * ``fps_total`` -- start-up included: frames / the whole ``generate()`` call (scene load,
@@ -64,6 +68,9 @@ def parse_args(argv):
     p.add_argument("--cores", type=int, default=None, help="pin to this many CPUs (default: all allowed)")
     p.add_argument("--lp-threads", type=int, default=None,
                    help="llvmpipe threads (LP_NUM_THREADS) everywhere (default: cores, split between processes)")
+    p.add_argument("--baseline", type=Path, default=None,
+                   help="also run the code of this other checkout (e.g. a git worktree of an older commit), "
+                        "in-process, interleaved with the others")
     p.add_argument("--json", action="store_true", help="print the results as one JSON object")
     args = p.parse_args(argv)
     if (args.frames < 1 or args.runs < 1 or args.workers < 0 or min(args.processes) < 1
@@ -90,22 +97,44 @@ def lp_threads(cores: int, processes: int, chosen: int | None) -> str:
 
 
 def child(argv) -> int:
-    """One generate() call in this fresh process; prints its stats as JSON (see :func:`run`)."""
+    """One generate() call in this fresh process; prints its stats as JSON (see :func:`run`).
+
+    Works with older trees too (``--baseline``): a generate() without ``processes`` runs
+    in-process, and the figures it does not keep are measured here around the call.
+    """
+    import inspect
+    import time
+
     scene, out, frames, processes, workers = argv
     from bpfsim.generate import GenerateStats, generate
     from bpfsim.scene import load_scene
 
     stats = GenerateStats()
-    path = generate(load_scene(scene), out, frames=int(frames), workers=int(workers), processes=int(processes),
-                    stats=stats)
-    keep = ("frames", "cameras", "wall_s", "total_s", "first_s", "first_frames", "processes", "cpu_s")
-    print(json.dumps({**{k: getattr(stats, k) for k in keep}, "stages": stats.stages,
-                      "size_mb": path.stat().st_size / 1e6}))
+    spec = load_scene(scene)
+    if "processes" in inspect.signature(generate).parameters:
+        path = generate(spec, out, frames=int(frames), workers=int(workers), stats=stats,
+                        processes=int(processes))
+        d = {k: getattr(stats, k) for k in ("total_s", "first_s", "first_frames", "processes", "cpu_s")}
+    else:   # an older generate(): the load stage apart, so that its CPU is left out as above
+        from bpfsim.generate import prepare
+
+        t0 = time.perf_counter()
+        prepared = prepare(spec)
+        t1, c1 = time.perf_counter(), time.process_time()
+        path = generate(spec, out, frames=int(frames), workers=int(workers), stats=stats, prepared=prepared)
+        t2 = time.perf_counter()
+        stats.stages["load"] = t1 - t0
+        # start-up excluded = the frame loop (GL contexts made in it)
+        d = {"total_s": t2 - t0, "first_s": t2 - t0 - stats.wall_s, "first_frames": 0, "processes": 1,
+             "cpu_s": time.process_time() - c1}
+    d.update(frames=stats.frames, cameras=stats.cameras, wall_s=stats.wall_s)
+    print(json.dumps({**d, "stages": stats.stages, "size_mb": path.stat().st_size / 1e6}))
     return 0
 
 
-def one_run(spec_path: Path, out: Path, args, processes: int, cores: int):
-    """A fresh ``python`` running one generate() call (as ``bpfsim generate`` would); its stats."""
+def one_run(spec_path: Path, out: Path, args, processes: int, cores: int, tree: Path | None = None):
+    """A fresh ``python`` running one generate() call (as ``bpfsim generate`` would) with the code
+    of this checkout, or of ``tree`` (another checkout); its stats."""
     import subprocess
     import time
     from types import SimpleNamespace
@@ -113,27 +142,42 @@ def one_run(spec_path: Path, out: Path, args, processes: int, cores: int):
     from bpfsim.generate import GenerateStats
 
     env = dict(os.environ, LP_NUM_THREADS=lp_threads(cores, processes, args.lp_threads))
+    if tree is not None:
+        env["PYTHONPATH"] = str(tree)
+        env["BENCH_GENERATE_TREE"] = str(tree)
     t0 = time.perf_counter()
-    res = subprocess.run([sys.executable, __file__, "--child", str(spec_path), str(out), str(args.frames),
-                          str(processes), str(args.workers)], env=env, capture_output=True, text=True)
+    res = subprocess.run([sys.executable, __file__, "--child", str(spec_path.resolve()), str(out), str(args.frames),
+                          str(processes), str(args.workers)], env=env, capture_output=True, text=True,
+                         cwd=tempfile.gettempdir())
     process_s = time.perf_counter() - t0
     if res.returncode != 0:
         raise SystemExit(f"bench_generate: the run failed:\n{res.stderr}")
     d = json.loads(res.stdout.strip().splitlines()[-1])
-    stats = GenerateStats(**{k: v for k, v in d.items() if k not in ("stages", "size_mb")})
+    stats = GenerateStats()
+    for k, v in d.items():
+        if k not in ("stages", "size_mb"):
+            setattr(stats, k, v)
     stats.stages.update(d["stages"])
     return SimpleNamespace(stats=stats, size_mb=d["size_mb"], process_s=process_s)
 
 
+def settings(args) -> list:
+    """``(key, processes, tree)`` of every setting: this checkout's ``--processes``, then the baseline's."""
+    out = [(str(p), p, None) for p in args.processes]
+    if args.baseline is not None:
+        out.append(("baseline", 1, args.baseline))
+    return out
+
+
 def run(specs, args, cores: int) -> dict:
-    out = {(spec.name, p): [] for spec, _ in specs for p in args.processes}
+    out = {(spec.name, key): [] for spec, _ in specs for key, _, _ in settings(args)}
     with tempfile.TemporaryDirectory(prefix="bench_generate_") as tmp:
         for k in range(args.runs):
             for spec, path in specs:
-                for p in args.processes:
-                    r = one_run(path, Path(tmp) / f"{spec.name}-{p}-{k}.mcap", args, p, cores)
-                    out[(spec.name, p)].append(r)
-                    print(f"run {k + 1}/{args.runs} {spec.name} processes={p}: {r.stats.fps_total:.2f} frames/s "
+                for key, p, tree in settings(args):
+                    r = one_run(path, Path(tmp) / f"{spec.name}-{key}-{k}.mcap", args, p, cores, tree)
+                    out[(spec.name, key)].append(r)
+                    print(f"run {k + 1}/{args.runs} {spec.name} {key}: {r.stats.fps_total:.2f} frames/s "
                           f"total, {r.stats.fps_steady:.2f} steady, command {r.process_s:.1f} s", file=sys.stderr)
     return out
 
@@ -146,12 +190,12 @@ def summary(specs, results: dict, args, where: dict) -> dict:
     scenes = {}
     for spec, _ in specs:
         cams = build_cameras(spec.rig)
-        settings = {}
-        for p in args.processes:
-            runs = results[(spec.name, p)]
+        table = {}
+        for key, p, tree in settings(args):
+            runs = results[(spec.name, key)]
             st = [r.stats for r in runs]
-            settings[str(p)] = {
-                "processes": p, "llvmpipe_threads": int(lp_threads(where["cores"], p, args.lp_threads)),
+            table[key] = {
+                "processes": p, "code": str(tree) if tree is not None else "this checkout", "llvmpipe_threads": int(lp_threads(where["cores"], p, args.lp_threads)),
                 "worker_threads": args.workers if p == 1 else 0,
                 **{f"{r}_median": med(getattr(s, r) for s in st) for r in RATES},
                 **{f"{r}_runs": [getattr(s, r) for s in st] for r in RATES},
@@ -163,7 +207,7 @@ def summary(specs, results: dict, args, where: dict) -> dict:
             }
         scenes[spec.name] = {"body": spec.body.model, "renderer": spec.render.backend, "frames": args.frames,
                              "cameras": len(cams), "width": cams[0].width, "height": cams[0].height,
-                             "settings": settings}
+                             "settings": table}
     return {**where, "runs": args.runs, "scenes": scenes}
 
 
@@ -176,6 +220,8 @@ def report(res: dict) -> None:
         for p, s in r["settings"].items():
             what = (f"in-process, {s['worker_threads']} worker threads" if s["processes"] == 1
                     else f"{s['processes']} worker processes")
+            if p == "baseline":
+                what = f"baseline {s['code']}: " + what
             print(f"  {what}, llvmpipe threads {s['llvmpipe_threads']}:")
             print(f"    {s['fps_total_median']:6.2f} frames/s total (runs: "
                   + ", ".join(f"{v:.2f}" for v in s["fps_total_runs"]) + f"; first batch after "
