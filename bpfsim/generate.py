@@ -9,8 +9,8 @@ The pipeline, in named stages (each one a replaceable piece):
    skinning matrices computed for every frame (:mod:`bpfsim.mesh`); with a
    ``[rig.calibration_error]`` the calibrations the tracker is given are drawn
    (:func:`bpfsim.rig.calibration_error`).
-2. **render** -- one :class:`bpfsim.render.Renderer`, created once (or passed in),
-   reused for every frame and closed at the end; it runs in the calling thread
+2. **render** -- one :class:`bpfsim.render.Renderer` per process, created once (or passed in),
+   reused for every frame and closed at the end; it runs in its process's calling thread
    (a GL context belongs to its thread).  It draws the tracker's cones
    (``Renderer.render``; radii times ``girth_scale`` if the scene asks) or the skinned
    mesh (``Renderer.render_surface``), always through the *true* cameras.
@@ -20,12 +20,30 @@ The pipeline, in named stages (each one a replaceable piece):
    ``[evidence]`` settings (:class:`bpfsim.evidence.EvidenceSpec`).
 5. **encode** -- PNG, or JPEG camera images if the scene asks (:func:`bpfsim.seqio.encode_frame`).
 6. **write** -- :class:`bpfsim.seqio.SequenceWriter`, in frame order, atomically: an
-   exception anywhere (including in the renderer) leaves no output file and no
-   partial file.
+   exception anywhere (including in the renderer or a worker process) leaves no output
+   file and no partial file.
 
-Stages 3-5 of frame ``f`` run in a small thread pool while frame ``f + 1`` renders;
-OpenGL (OSMesa), OpenCV and NumPy release the GIL, so on two cores this overlaps
-rendering with encoding. At most ``workers + 1`` frames are in flight.
+Where stages 2-5 run
+--------------------
+*Worker processes* (``processes=N``; by default one per core, :func:`auto_processes`,
+when there are at least :data:`AUTO_MIN_FRAMES_PER_PROCESS` frames per process): the
+frames are cut into chunks of :data:`CHUNK_FRAMES`; each worker renders, degrades,
+evaluates and encodes whole chunks with a renderer of its own, and this process writes
+the encoded chunks in frame order as they come back (at most two chunks per worker in
+flight).  Threads would not scale the same way: a GL context belongs to one thread, and
+the renderer's per-primitive Python work holds the GIL.  The workers start
+before the load stage (their imports overlap it) and get the loaded scene through one
+pickle file; they are forked (no imports to repeat) unless this process has already made
+a GL context, which a child must not inherit (then spawned, :func:`start_method`).  Each
+worker gives Mesa's llvmpipe ``cores // N`` render threads (``LP_NUM_THREADS``, unless
+set) and OpenCV one thread.  Every frame depends only on its index (its pose, its own
+generator below), never on which process made it or what it made before, so the file is
+byte for byte the one the in-process path writes.
+
+*In-process* (``processes=1``, a renderer passed in, or short runs): this thread renders
+frame ``f + 1`` while stages 3-5 of frame ``f`` run in a small thread pool (``workers``;
+OpenCV and NumPy release the GIL, so encoding overlaps rendering); at most
+``workers + 1`` frames are in flight.
 
 Randomness: one ``numpy.random.Generator`` from the scene seed. It first draws the
 random camera drops (if any), then ``spawn`` s one child generator per frame of the
@@ -49,7 +67,8 @@ from pathlib import Path
 import numpy as np
 
 
-__all__ = ["STAGES", "GenerateStats", "generate", "prepare", "Prepared", "MeshMotion", "CALIBRATION_SEED_KEY"]
+__all__ = ["STAGES", "GenerateStats", "generate", "prepare", "Prepared", "MeshMotion", "CALIBRATION_SEED_KEY",
+           "CHUNK_FRAMES", "auto_processes", "available_cores", "start_method"]
 
 #: spawn key of the calibration error's generator: ``SeedSequence(seed, spawn_key=(key,))``
 CALIBRATION_SEED_KEY = 0xCA11

@@ -17,12 +17,25 @@ How a frame is made
    field of view).  The camera is a ``pyrender.IntrinsicsCamera``; the
    OpenCV -> OpenGL conversion is done once, in :func:`opencv_to_opengl_pose`
    (and the half-pixel shift of :class:`_Optics`).
-4. **Distortion, per camera.**  ``cv2.remap`` resamples the pinhole canvas
-   (colour plus silhouette as a 4th channel, bilinear; the silhouette is
-   re-thresholded at 1/2) into the distorted image, with maps computed once
-   per camera intrinsics: for every output pixel, its pinhole position from
-   :func:`~bpfsim.render.base.undistorted_grid` (``cv2.undistortPoints``).
-   A camera with no distortion and no skew skips this step.
+4. **Read-back, per camera.**  The canvas comes back as GL stores it (bottom
+   row first) into arrays reused every frame: RGBA colour and the *window*
+   depth, which is 1.0 exactly where nothing was drawn; the silhouette (window
+   depth < 1) goes into the alpha channel.  Depth is converted to metres only
+   when asked for (``with_depth``), with pyrender's own formula.
+5. **Distortion, per camera.**  ``cv2.remap`` resamples the pinhole canvas
+   (colour plus silhouette as a 4th channel, bilinear with fixed-point maps;
+   the silhouette is re-thresholded at 1/2) into the distorted image, with
+   maps computed once per camera intrinsics: for every output pixel, its
+   pinhole position from :func:`~bpfsim.render.base.undistorted_grid`
+   (``cv2.undistortPoints``), rows counted bottom-up so the remap also flips
+   GL's row order.  Only the output pixels whose 2 x 2 samples can reach the
+   body's bounding box are remapped (bounds per 16 x 16 block of output
+   pixels, precomputed with the maps): every other pixel interpolates
+   background alone, and the fixed-point weights sum to exactly one, so it
+   *is* the background colour -- the result is the full remap's, bit for bit
+   (the background is checked once per canvas to be the clear colour exactly;
+   if it were not, the full image would be remapped).  A camera with no
+   distortion and no skew skips this step.
 
 Meshes (:meth:`PyrenderRenderer.render_surface`): a triangle mesh given as
 a :class:`~bpfsim.render.base.Surface` (faces and region colours) and this
@@ -50,6 +63,14 @@ pyrender 0.1.45 quirks handled here
   :class:`_ContextProgramCache` keys on the shader files and defines only
   (each renderer has its own context and cache): a 656 x 490 colour render
   drops to about 10 ms.
+* Under OSMesa it draws straight into the context's buffer (no framebuffer
+  object, so no multisampling) and reads it back with ``read_color_buf`` /
+  ``read_depth_buf``, which flip the rows and linearise the depth into new
+  arrays every call; :func:`_raw_readers` replaces them (step 4).
+* It sets every uniform of every primitive before each draw (camera, lights,
+  material: about 180 calls per camera) and looks each location up every
+  time; :func:`_fast_program_class` looks locations up once and sends only
+  values that changed (a program keeps its uniforms), for the same GL state.
 * ``Mesh.bounds`` / ``Scene.centroid``/``scale`` and the shadow flags use
   ``np.infty`` (removed in NumPy 2): poses are always given explicitly and
   shadows are never requested.

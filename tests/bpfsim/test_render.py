@@ -249,6 +249,29 @@ def test_pyrender_image_contract(gl, walk, rig):
 
 @pytest.mark.osmesa
 @needs_osmesa
+def test_pyrender_remaps_only_near_the_body_bit_for_bit(walk, rig):
+    """The remap limited to the body's neighbourhood gives the full remap's image, silhouette and depth
+    exactly -- the body whole in view, cut by the image edge, and out of view."""
+    model, xs, _ = walk
+    x_edge = xs[0].copy()
+    x_edge[:2] = rig[0].centre[:2] + 0.5 * (x_edge[:2] - rig[0].centre[:2])   # towards camera 0: cut by its edges
+    x_gone = xs[0].copy()
+    x_gone[2] += 50.0                                                           # far above every camera
+    with make_renderer("pyrender") as part, make_renderer("pyrender") as full:
+        for x in (xs[len(xs) // 2], x_edge, x_gone):
+            a = part.render(model, x, rig, with_depth=True)
+            full.render(model, x, rig)
+            for view in full._views.values():
+                view.plain_background = False                                   # force the full remap
+            b = full.render(model, x, rig, with_depth=True)
+            for k in ("image", "silhouette", "depth"):
+                assert a[k].dtype == b[k].dtype and a[k].tobytes() == b[k].tobytes(), k
+        assert a["silhouette"].sum() == 0 and np.all(a["image"] == BACKGROUND)  # the last: nobody in view
+        assert all(v.plain_background for v in part._views.values())
+
+
+@pytest.mark.osmesa
+@needs_osmesa
 def test_pyrender_reuses_contexts_and_shaders(gl, walk, rig):
     model, xs, _ = walk
     gl.render(model, xs[0], rig)
