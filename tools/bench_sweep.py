@@ -9,17 +9,21 @@ from ``scenes/walk-s16.toml`` first if missing), each with ``--seeds`` seeds:
 2 x seeds tracking runs (8 by default).  The sequence and the models (a walking
 model trained on CMU 35_01 and 07_01, 10 states) are made before any timing,
 so only tracking is timed: each repeat deletes the run files and runs the
-whole experiment as a user would, ``bpfsim experiment FILE --no-figures
---quiet`` in a new process (with ``OMP_NUM_THREADS=1 OPENBLAS_NUM_THREADS=1``), with
+whole experiment in a new process (with ``OMP_NUM_THREADS=1
+OPENBLAS_NUM_THREADS=1``), no figures, as
 
-* ``serial``: ``--workers 1`` -- every run in that process, one after another;
-* ``dask-N``: ``--workers N`` -- a LocalCluster of N single-threaded worker
-  processes (its start-up, the workers' imports and each worker's first read
-  of the sequence are counted).
+* ``serial``: ``bpfsim experiment FILE --workers 1`` -- every run in that
+  process, one after another (numba's kernels with their default threads);
+* ``dask-1``: ``run_distributed(exp, workers=1)`` -- a LocalCluster of one
+  single-threaded worker process;
+* ``dask-N``: ``bpfsim experiment FILE --workers N`` -- a LocalCluster of N
+  single-threaded worker processes.
 
-Both pay the command's start (imports), the reuse checks of sequence and
-models and the results tables, so the times are what ``bpfsim experiment``
-takes, and the speed-up is that of the tracking with its overheads.
+Every time counts the process start (imports), the reuse checks of sequence
+and models and the results tables; the dask ones also the cluster's start
+and stop, the workers' imports and each worker's decoding of the frames it
+tracks.  ``speedup`` is ``dask-1 / dask-N`` (N workers against one, the same
+code path), ``speedup_vs_serial`` is ``serial / dask-N``.
 
 The settings alternate within each repeat so that both see the same load.
 Prints the median wall time (s) of each, the speed-up ``serial / dask-N``,
@@ -108,19 +112,22 @@ def main(argv=None) -> int:
     ensure_models(exp, progress=not args.json)             # trained once, before any timing
     runs = exp.output / "runs"
     n_runs = len(exp.runs) * len(exp.seeds)
-    settings = {"serial": 1, f"dask-{args.workers}": args.workers}
     cli = Path(sys.executable).with_name("bpfsim")
     env = dict(os.environ, OMP_NUM_THREADS="1", OPENBLAS_NUM_THREADS="1", MKL_NUM_THREADS="1")
+    base = [str(cli), "experiment", str(path), "--no-figures", "--quiet", "--workers"]
+    one = [sys.executable, "-c", "import sys; from bpfsim.experiment import load_experiment; "
+           "from bpfsim.distributed import run_distributed; "
+           "run_distributed(load_experiment(sys.argv[1]), workers=1, progress=False, figures=False)", str(path)]
+    settings = {"serial": base + ["1"], "dask-1": one, f"dask-{args.workers}": base + [str(args.workers)]}
     times: dict = {k: [] for k in settings}
     reference = None
     load_before = load_average()
     for rep in range(args.repeats):
-        order = list(settings) if rep % 2 == 0 else list(settings)[::-1]
+        order = list(settings) if rep % 2 == 0 else list(settings)[::-1]      # alternate: same load for all
         for name in order:
             shutil.rmtree(runs, ignore_errors=True)
             t0 = time.perf_counter()
-            subprocess.run([str(cli), "experiment", str(path), "--workers", str(settings[name]), "--no-figures",
-                            "--quiet"], env=env, check=True, stdout=subprocess.DEVNULL)
+            subprocess.run(settings[name], env=env, check=True, stdout=subprocess.DEVNULL, cwd=ROOT)
             times[name].append(time.perf_counter() - t0)
             logs = {p.name: read_run(p) for p in sorted(runs.glob("*.mcap"))}
             assert len(logs) == n_runs, f"{name}: {len(logs)} run files, expected {n_runs}"
@@ -134,7 +141,8 @@ def main(argv=None) -> int:
     par = f"dask-{args.workers}"
     out = {"runs": n_runs, "frames": args.frames, "particles": args.particles, "layers": args.layers,
            "sequence": str(seq), "repeats": args.repeats, "cores": os.cpu_count(),
-           "times_s": times, "median_s": med, "speedup": med["serial"] / med[par],
+           "times_s": times, "median_s": med, "speedup": med["dask-1"] / med[par],
+           "speedup_vs_serial": med["serial"] / med[par],
            "load_average_before": load_before, "load_average_after": load_average(),
            "identical_run_files": True}
     if args.json:
@@ -144,8 +152,9 @@ def main(argv=None) -> int:
               f"median of {args.repeats}:")
         for k, v in med.items():
             print(f"  {k:8s} {v:7.1f} s   ({', '.join(f'{t:.1f}' for t in times[k])})")
-        print(f"  speed-up serial / {par}: {out['speedup']:.2f} x; load average before {load_before}, "
-              f"after {out['load_average_after']}; run files identical in every repeat")
+        print(f"  speed-up dask-1 / {par}: {out['speedup']:.2f} x, serial / {par}: {out['speedup_vs_serial']:.2f} x; "
+              f"load average before {load_before}, after {out['load_average_after']}; "
+              "run files identical in every repeat")
     return 0
 
 
