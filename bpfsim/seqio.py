@@ -76,8 +76,22 @@ from importlib.metadata import PackageNotFoundError, version
 from pathlib import Path
 from typing import Any, Sequence as Seq
 
-import cv2
 import numpy as np
+
+
+class _LazyCv2:
+    """``cv2``, imported on first use: tracking decodes grey PNGs without it (:mod:`bpfsim.png`),
+    and importing OpenCV costs ~50 ms of every ``bpfsim track`` start.  The first attribute
+    looked up imports it and puts the module itself in this module's ``cv2``."""
+
+    def __getattr__(self, name):
+        import cv2 as module
+
+        globals()["cv2"] = module
+        return getattr(module, name)
+
+
+cv2 = _LazyCv2()
 
 __all__ = ["SOFTWARE", "SequenceWriter", "EncodedFrame", "encode_frame", "encode_png", "encode_image", "decode_png",
            "Sequence", "read_sequence", "open_sequence", "LazyFrames", "sequence_info", "label_spans", "Frame", "read_frame", "JsonDecoderFactory", "IMAGE_KINDS", "PNG_PARAMS"]
