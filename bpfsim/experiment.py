@@ -930,8 +930,22 @@ def _reusable(path: Path, config: dict, seq_path: Path, n_frames: int, newer_tha
     except ValueError:
         return False
     config = json.loads(json.dumps(config))      # tuples -> lists, as the run file stores them
-    return (log.complete and log.run.get("config") == config and log.run.get("sequence") == str(seq_path)
-            and len(log.frames) == n_frames)
+    return (log.complete and with_defaults(log.run.get("config")) == config
+            and log.run.get("sequence") == str(seq_path) and len(log.frames) == n_frames)
+
+
+def with_defaults(config) -> dict | None:
+    """A recorded run configuration (a dict from a run or key file) with every setting it lacks at
+    its :class:`bpfsim.tracking.RunConfig` default, JSON-ready.  A file written before a setting
+    existed was tracked as that setting's default says, so adding a setting does not make every
+    earlier run look different."""
+    from bpfsim.tracking import RunConfig
+
+    if not isinstance(config, dict):
+        return None
+    defaults = {f.name: f.default for f in dataclasses.fields(RunConfig)
+                if f.default is not dataclasses.MISSING}
+    return json.loads(json.dumps({**defaults, **config}))
 
 
 # ------------------------------------------------------------------- tasks
@@ -1102,8 +1116,13 @@ def finished_run(job: TrackJob, seq: SequenceRef, models: ModelsRef | None) -> s
         except (OSError, ValueError):
             return None
         st = out.stat()
-        ok = isinstance(rec, dict) and rec.get("key") == key and rec.get("size") == st.st_size \
-            and rec.get("mtime_ns") == st.st_mtime_ns
+        ok = isinstance(rec, dict) and rec.get("size") == st.st_size and rec.get("mtime_ns") == st.st_mtime_ns
+        if ok and rec.get("key") != key:
+            # written before a setting existed? the same inputs once the missing ones take their defaults
+            old = rec.get("inputs")
+            ok = isinstance(old, dict) and {**old, "config": with_defaults(old.get("config"))} == inputs
+            if ok:
+                _write_key(out, key, inputs)
         return "key" if ok else None
     newer = [seq.path] + ([models.dir / "manifest.json"] if models is not None else [])
     if _reusable(out, asdict(config), seq.path, seq.n_frames, newer):
