@@ -385,7 +385,7 @@ def _worker_chunk(job_path: str, backend: str, start: int, stop: int):
     return out, stats.stages
 
 
-def generate(spec, out_path, *, frames: int | None = None, renderer=None, workers: int = 2,
+def generate(spec, out_path, *, frames: int | None = None, renderer=None, workers: int | None = None,
              processes: int | None = None, progress: bool = False, stats: GenerateStats | None = None,
              prepared: Prepared | None = None) -> Path:
     """Render a scene and write its sequence MCAP (see the module docs).
@@ -403,7 +403,8 @@ def generate(spec, out_path, *, frames: int | None = None, renderer=None, worker
         and closed here.
     workers : int, optional
         In-process path only: threads for degrade + evidence + encode; 0 runs them in the
-        calling thread, one frame after the other (no overlap with rendering).
+        calling thread, one frame after the other (no overlap with rendering).  Default:
+        2, or 0 on a single core (where overlapping only adds thread switches).
     processes : int, optional
         Worker processes that render, degrade, evaluate and encode frames (in chunks of
         :data:`CHUNK_FRAMES`) while this process writes them in order; 1: none, all in this
@@ -432,6 +433,8 @@ def generate(spec, out_path, *, frames: int | None = None, renderer=None, worker
     from bpfsim.seqio import SequenceWriter
     from tracker.body import joint_centres
 
+    if workers is None:
+        workers = 2 if available_cores() > 1 else 0
     if isinstance(workers, bool) or not isinstance(workers, int) or workers < 0:
         raise ValueError(f"generate: workers must be an integer >= 0, got {workers!r}")
     if processes is not None and (isinstance(processes, bool) or not isinstance(processes, int) or processes < 1):

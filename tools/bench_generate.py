@@ -64,7 +64,8 @@ def parse_args(argv):
     p.add_argument("--runs", type=int, default=3, help="runs per setting; the median is reported")
     p.add_argument("--processes", type=int, nargs="+", default=[1, 2],
                    help="generate()'s worker processes, one setting each (1: in-process; default 1 2)")
-    p.add_argument("--workers", type=int, default=2, help="threads of the in-process path (0: serial)")
+    p.add_argument("--workers", type=int, default=None,
+                   help="threads of the in-process path (0: serial; default: generate()'s, 2 or 0 on one core)")
     p.add_argument("--cores", type=int, default=None, help="pin to this many CPUs (default: all allowed)")
     p.add_argument("--lp-threads", type=int, default=None,
                    help="llvmpipe threads (LP_NUM_THREADS) everywhere (default: cores, split between processes)")
@@ -73,7 +74,8 @@ def parse_args(argv):
                         "in-process, interleaved with the others")
     p.add_argument("--json", action="store_true", help="print the results as one JSON object")
     args = p.parse_args(argv)
-    if (args.frames < 1 or args.runs < 1 or args.workers < 0 or min(args.processes) < 1
+    if (args.frames < 1 or args.runs < 1 or (args.workers is not None and args.workers < 0)
+            or min(args.processes) < 1
             or (args.cores is not None and args.cores < 1) or (args.lp_threads is not None and args.lp_threads < 0)):
         p.error("--frames, --runs, --processes and --cores must be >= 1, --workers and --lp-threads >= 0")
     args.scene = args.scene or DEFAULT_SCENES
@@ -106,14 +108,14 @@ def child(argv) -> int:
     import time
 
     scene, out, frames, processes, workers = argv
+    workers = None if workers == "None" else int(workers)
     from bpfsim.generate import GenerateStats, generate
     from bpfsim.scene import load_scene
 
     stats = GenerateStats()
     spec = load_scene(scene)
     if "processes" in inspect.signature(generate).parameters:
-        path = generate(spec, out, frames=int(frames), workers=int(workers), stats=stats,
-                        processes=int(processes))
+        path = generate(spec, out, frames=int(frames), workers=workers, stats=stats, processes=int(processes))
         d = {k: getattr(stats, k) for k in ("total_s", "first_s", "first_frames", "processes", "cpu_s")}
     else:   # an older generate(): the load stage apart, so that its CPU is left out as above
         from bpfsim.generate import prepare
@@ -121,7 +123,9 @@ def child(argv) -> int:
         t0 = time.perf_counter()
         prepared = prepare(spec)
         t1, c1 = time.perf_counter(), time.process_time()
-        path = generate(spec, out, frames=int(frames), workers=int(workers), stats=stats, prepared=prepared)
+        # the old default: 2 threads
+        path = generate(spec, out, frames=int(frames), workers=2 if workers is None else workers, stats=stats,
+                        prepared=prepared)
         t2 = time.perf_counter()
         stats.stages["load"] = t1 - t0
         # start-up excluded = the frame loop (GL contexts made in it)
@@ -196,7 +200,8 @@ def summary(specs, results: dict, args, where: dict) -> dict:
             st = [r.stats for r in runs]
             table[key] = {
                 "processes": p, "code": str(tree) if tree is not None else "this checkout", "llvmpipe_threads": int(lp_threads(where["cores"], p, args.lp_threads)),
-                "worker_threads": args.workers if p == 1 else 0,
+                "worker_threads": (args.workers if args.workers is not None
+                                   else 2 if where["cores"] > 1 or tree is not None else 0) if p == 1 else 0,
                 **{f"{r}_median": med(getattr(s, r) for s in st) for r in RATES},
                 **{f"{r}_runs": [getattr(s, r) for s in st] for r in RATES},
                 "command_s_median": med(r.process_s for r in runs),

@@ -29,9 +29,9 @@ def add_parser(sub) -> None:
                    help="worker processes that render and encode frames while this one writes them in order "
                         "(1: none; default: one per core for runs of at least "
                         "24 frames per process); the file is the same either way")
-    p.add_argument("--workers", type=_count, default=2,
+    p.add_argument("--workers", type=_count, default=None,
                    help="without worker processes: threads for degradation, evidence and PNG encoding, "
-                        "overlapping rendering (0: none, all in one thread; default 2)")
+                        "overlapping rendering (0: none, all in one thread; default 2, or 0 on one core)")
     p.add_argument("--no-progress", action="store_true", help="no progress bar")
     add_force(p)
     p.set_defaults(func=run)
