@@ -382,6 +382,8 @@ def _raw_readers(renderer, buffers):
         return out
 
     def read_depth_buf():
+        if not getattr(renderer, "bpf_want_depth", True):     # the alpha channel says it all
+            return depth
         return read(GL.GL_DEPTH_COMPONENT, GL.GL_FLOAT, depth)
 
     def read_color_buf():
@@ -435,8 +437,9 @@ class _View:
                                                                                               self.buffers)
         self.background = renderer.background.astype(np.uint8)
         self.plain_background = None
+        self.alpha_is_mask = None     # is GL's alpha the drawn-pixel mask? (None: not seen yet)
         self.box = (0, 0, 0, 0)
-        bg = np.append(renderer.background / 255.0, 1.0)
+        bg = np.append(renderer.background / 255.0, 0.0)   # alpha 0: GL's alpha marks the drawn pixels
         self.scene = pyrender.Scene(bg_color=bg, ambient_light=np.full(3, renderer.ambient))
         self.camera = pyrender.IntrinsicsCamera(fx=1.0, fy=1.0, cx=0.0, cy=0.0,
                                                 znear=renderer.znear, zfar=renderer.zfar)
@@ -452,14 +455,16 @@ class _View:
         self.surface_node = None
         self.materials = {}
 
-    def render_raw(self, flags) -> tuple:
+    def render_raw(self, flags, with_depth: bool = False) -> tuple:
         """Render the scene: ``(rgba (h, w, 4) uint8, window depth (h, w) float32)``, bottom row first.
 
-        Alpha is 255 where the body was drawn, 0 elsewhere; window depth is 1.0 where nothing was.
-        The arrays are this view's buffers, overwritten by the next call.
+        Alpha is 255 where the body was drawn, 0 elsewhere; window depth (read only
+        ``with_depth``, or while the alpha channel is being checked) is 1.0 where nothing
+        was.  The arrays are this view's buffers, overwritten by the next call.
         """
         import cv2
 
+        self.gl._renderer.bpf_want_depth = with_depth or self.alpha_is_mask is not True or not self.raw
         colour, depth = self.gl.render(self.scene, flags)
         if not self.raw:   # pragma: no cover - EGL: pyrender's top-down RGB and linear depth
             rgba, window = self.buffers
@@ -467,9 +472,19 @@ class _View:
             self._linear = depth[::-1]
             np.copyto(window, np.where(self._linear > 0, np.float32(0.0), np.float32(1.0)))
             colour, depth = rgba, window
-        # the body is where a fragment was drawn (window depth < 1): alpha 255 there
-        mask = cv2.compare(depth, 1.0, cv2.CMP_LT)
-        cv2.mixChannels([mask], [colour], [0, 3])
+            cv2.mixChannels([cv2.compare(depth, 1.0, cv2.CMP_LT)], [colour], [0, 3])
+        elif self.alpha_is_mask is None:
+            # The context is cleared to alpha 0 and every material is opaque (alpha 1), so
+            # GL's alpha is 255 exactly where a fragment was drawn (window depth < 1).
+            # Checked on this canvas's first frame with a body in it; if it ever failed, the
+            # mask would be taken from the depth, as on EGL.
+            drawn = cv2.compare(depth, 1.0, cv2.CMP_LT)
+            if drawn.any():
+                self.alpha_is_mask = bool(np.array_equal(colour[:, :, 3], drawn))
+            cv2.mixChannels([drawn], [colour], [0, 3])
+        elif not self.alpha_is_mask:   # pragma: no cover - a material or driver that broke the rule
+            cv2.mixChannels([cv2.compare(depth, 1.0, cv2.CMP_LT)], [colour], [0, 3])
+        mask = colour[:, :, 3]
         self.box = cv2.boundingRect(mask)           # (x, y, w, h) of the body, GL rows; w = 0: none
         if self.plain_background is None:           # once: is everything else the clear colour?
             self.plain_background = bool(np.all(colour[mask == 0][:, :3] == self.background))
@@ -695,7 +710,7 @@ class PyrenderRenderer(Renderer):
             pose = opencv_to_opengl_pose(cam.R, cam.t)
             view.scene.set_pose(view.cam_node, pose)
             view.scene.set_pose(view.head_node, pose)
-            rgba, window = view.render_raw(self._flags)    # GL's rows: bottom first
+            rgba, window = view.render_raw(self._flags, with_depth)    # GL's rows: bottom first
             t1 = time.perf_counter()
             depth_up = view.linear_depth(window) if with_depth else None
             if opt.maps is None:

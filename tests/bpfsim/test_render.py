@@ -249,9 +249,10 @@ def test_pyrender_image_contract(gl, walk, rig):
 
 @pytest.mark.osmesa
 @needs_osmesa
-def test_pyrender_remaps_only_near_the_body_bit_for_bit(walk, rig):
-    """The remap limited to the body's neighbourhood gives the full remap's image, silhouette and depth
-    exactly -- the body whole in view, cut by the image edge, and out of view."""
+def test_pyrender_shortcuts_are_bit_for_bit(walk, rig):
+    """The remap limited to the body's neighbourhood, and the silhouette taken from GL's alpha without
+    reading the depth back, give what the full remap of the depth mask gives, exactly -- the body
+    whole in view, cut by the image edge, and out of view."""
     model, xs, _ = walk
     x_edge = xs[0].copy()
     x_edge[:2] = rig[0].centre[:2] + 0.5 * (x_edge[:2] - rig[0].centre[:2])   # towards camera 0: cut by its edges
@@ -260,14 +261,18 @@ def test_pyrender_remaps_only_near_the_body_bit_for_bit(walk, rig):
     with make_renderer("pyrender") as part, make_renderer("pyrender") as full:
         for x in (xs[len(xs) // 2], x_edge, x_gone):
             a = part.render(model, x, rig, with_depth=True)
+            a_no_depth = part.render(model, x, rig)
             full.render(model, x, rig)
             for view in full._views.values():
                 view.plain_background = False                                   # force the full remap
+                view.alpha_is_mask = False                                      # and the depth mask
             b = full.render(model, x, rig, with_depth=True)
             for k in ("image", "silhouette", "depth"):
                 assert a[k].dtype == b[k].dtype and a[k].tobytes() == b[k].tobytes(), k
+                if k != "depth":
+                    assert a_no_depth[k].tobytes() == b[k].tobytes(), k
         assert a["silhouette"].sum() == 0 and np.all(a["image"] == BACKGROUND)  # the last: nobody in view
-        assert all(v.plain_background for v in part._views.values())
+        assert all(v.plain_background and v.alpha_is_mask for v in part._views.values())
 
 
 @pytest.mark.osmesa
