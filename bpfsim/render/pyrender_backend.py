@@ -18,10 +18,13 @@ How a frame is made
    OpenCV -> OpenGL conversion is done once, in :func:`opencv_to_opengl_pose`
    (and the half-pixel shift of :class:`_Optics`).
 4. **Read-back, per camera.**  The canvas comes back as GL stores it (bottom
-   row first) into arrays reused every frame: RGBA colour and the *window*
-   depth, which is 1.0 exactly where nothing was drawn; the silhouette (window
-   depth < 1) goes into the alpha channel.  Depth is converted to metres only
-   when asked for (``with_depth``), with pyrender's own formula.
+   row first) into arrays reused every frame.  The context is cleared to
+   alpha 0 and every material is opaque, so the RGBA colour's alpha is 255
+   exactly where a fragment was drawn: it is the silhouette (checked once per
+   canvas against the *window* depth, which is 1.0 exactly where nothing was
+   drawn; the depth mask takes over if that ever fails).  The depth is read
+   back, and converted to metres with pyrender's own formula, only when asked
+   for (``with_depth``).
 5. **Distortion, per camera.**  ``cv2.remap`` resamples the pinhole canvas
    (colour plus silhouette as a 4th channel, bilinear with fixed-point maps;
    the silhouette is re-thresholded at 1/2) into the distorted image, with
