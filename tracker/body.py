@@ -393,6 +393,8 @@ def within_limits(x: np.ndarray) -> np.ndarray:
 # above in the same order, on scalars, with rotation matrices as 9-tuples (row-major)
 # so that nothing is allocated per particle.  ``forward``/``intersecting``/``within_limits``
 # stay the NumPy reference; tests check that the compiled path agrees with them.
+# Note: a numba function that takes arrays pays two atomic reference-count updates per
+# array argument and call, so the helpers called per matrix take scalars and tuples.
 
 import os as _os
 import weakref as _weakref
@@ -417,10 +419,11 @@ _KERNEL_ARRAYS = _weakref.WeakKeyDictionary()
 def kernel_arrays(model: BodyModel) -> tuple:
     """The model as the compiled kernels take it (computed once per model and kept).
 
-    Returns ``(rest (10, 3), clavicle (2, 3), hip (2, 3), hinge_kx (4, 3, 3),
-    hinge_kk (4, 3, 3), radii (10, 2), lengths (10,), limits_lo (31,), limits_hi (31,),
+    Returns ``(rest (10, 3), clavicle (2, 3), hip (2, 3), hinge_kx (4, 9),
+    hinge_kk (4, 9), radii (10, 2), lengths (10,), limits_lo (31,), limits_hi (31,),
     pairs (P, 2) int64)``: ``hinge_kx`` is the cross-product matrix of each unit hinge
-    axis and ``hinge_kk = kx @ kx`` (the Rodrigues terms of :func:`rot_axis`), ``pairs``
+    axis and ``hinge_kk = kx @ kx`` (the Rodrigues terms of :func:`rot_axis`), both
+    row-major, ``pairs``
     is :data:`NON_ADJACENT`.
     """
     got = _KERNEL_ARRAYS.get(model)
@@ -431,7 +434,7 @@ def kernel_arrays(model: BodyModel) -> tuple:
             kx[h] = [[0.0, -k[2], k[1]], [k[2], 0.0, -k[0]], [-k[1], k[0], 0.0]]
         kk = kx @ kx
         got = (np.ascontiguousarray(model.rest), np.ascontiguousarray(model.clavicle),
-               np.ascontiguousarray(model.hip), kx, np.ascontiguousarray(kk),
+               np.ascontiguousarray(model.hip), kx.reshape(4, 9).copy(), np.ascontiguousarray(kk.reshape(4, 9)),
                np.ascontiguousarray(model.radii), np.ascontiguousarray(model.lengths),
                np.ascontiguousarray(LIMITS[:, 0]),
                np.ascontiguousarray(LIMITS[:, 1]), np.ascontiguousarray(NON_ADJACENT, dtype=np.int64))
@@ -464,57 +467,69 @@ def _mm(A, B):
             A[6] * B[2] + A[7] * B[5] + A[8] * B[8])
 
 
-def _hinge(kx, kk, h, a):
-    """Rodrigues rotation about hinge h by a rad (as rot_axis: I + sin a kx + (1 - cos a) kx kx)."""
+def _hinge(k, kk, a):
+    """Rodrigues rotation by a rad about a unit hinge axis, as rot_axis: I + sin a kx + (1 - cos a) kx kx
+    (``k``, ``kk``: the 9-tuples of kx and kx kx)."""
     s, c1 = np.sin(a), 1.0 - np.cos(a)
-    return (1.0 + s * kx[h, 0, 0] + c1 * kk[h, 0, 0], 0.0 + s * kx[h, 0, 1] + c1 * kk[h, 0, 1],
-            0.0 + s * kx[h, 0, 2] + c1 * kk[h, 0, 2],
-            0.0 + s * kx[h, 1, 0] + c1 * kk[h, 1, 0], 1.0 + s * kx[h, 1, 1] + c1 * kk[h, 1, 1],
-            0.0 + s * kx[h, 1, 2] + c1 * kk[h, 1, 2],
-            0.0 + s * kx[h, 2, 0] + c1 * kk[h, 2, 0], 0.0 + s * kx[h, 2, 1] + c1 * kk[h, 2, 1],
-            1.0 + s * kx[h, 2, 2] + c1 * kk[h, 2, 2])
+    return (1.0 + s * k[0] + c1 * kk[0], 0.0 + s * k[1] + c1 * kk[1], 0.0 + s * k[2] + c1 * kk[2],
+            0.0 + s * k[3] + c1 * kk[3], 1.0 + s * k[4] + c1 * kk[4], 0.0 + s * k[5] + c1 * kk[5],
+            0.0 + s * k[6] + c1 * kk[6], 0.0 + s * k[7] + c1 * kk[7], 1.0 + s * k[8] + c1 * kk[8])
 
 
-def _put(out, g, p, F, v):
-    """out[g] = p + F @ v; returns the new point as a 3-tuple."""
-    x = p[0] + (F[0] * v[0] + F[1] * v[1] + F[2] * v[2])
-    y = p[1] + (F[3] * v[0] + F[4] * v[1] + F[5] * v[2])
-    z = p[2] + (F[6] * v[0] + F[7] * v[1] + F[8] * v[2])
-    out[g, 0] = x
-    out[g, 1] = y
-    out[g, 2] = z
-    return (x, y, z)
+def _moved(p, F, v):
+    """p + F @ v for 3-tuples p, v and a 9-tuple F."""
+    return (p[0] + (F[0] * v[0] + F[1] * v[1] + F[2] * v[2]),
+            p[1] + (F[3] * v[0] + F[4] * v[1] + F[5] * v[2]),
+            p[2] + (F[6] * v[0] + F[7] * v[1] + F[8] * v[2]))
 
 
 def _forward_one_impl(x, rest, clav, hip, kx, kk, start, end):
-    """Forward kinematics of one configuration x (31,) into start, end (10, 3), m (as forward)."""
+    """Forward kinematics of one configuration x (31,) into start, end (10, 3), m (as forward).
+
+    ``kx``, ``kk`` (4, 9): the hinge axes' cross-product matrices and their squares, row-major.
+    Only scalars and tuples go into the helpers (see the note above).
+    """
     pelvis = (x[0], x[1], x[2])
     F_T = _mm(_mm(_rz(x[3]), _ry(x[4])), _rx(x[5]))
-    start[0, 0], start[0, 1], start[0, 2] = pelvis
-    thorax = _put(end, 0, pelvis, F_T, rest[0])
-    start[1, 0], start[1, 1], start[1, 2] = thorax
+    thorax = _moved(pelvis, F_T, (rest[0, 0], rest[0, 1], rest[0, 2]))
     F_H = _mm(F_T, _mm(_mm(_ry(x[6]), _rx(x[7])), _rz(x[8])))
-    _put(end, 1, thorax, F_H, rest[1])
+    head = _moved(thorax, F_H, (rest[1, 0], rest[1, 1], rest[1, 2]))
+    start[0, 0], start[0, 1], start[0, 2] = pelvis
+    end[0, 0], end[0, 1], end[0, 2] = thorax
+    start[1, 0], start[1, 1], start[1, 2] = thorax
+    end[1, 0], end[1, 1], end[1, 2] = head
     for side in range(2):
         o = 9 + 6 * side
         g = 2 + 2 * side
         F_C = _mm(F_T, _mm(_rz(x[o]), _rx(x[o + 1])))
-        shoulder = _put(start, g, thorax, F_C, clav[side])
+        shoulder = _moved(thorax, F_C, (clav[side, 0], clav[side, 1], clav[side, 2]))
         F_UA = _mm(F_C, _mm(_mm(_ry(x[o + 2]), _rx(x[o + 3])), _rz(x[o + 4])))
-        elbow = _put(end, g, shoulder, F_UA, rest[g])
+        elbow = _moved(shoulder, F_UA, (rest[g, 0], rest[g, 1], rest[g, 2]))
+        h = side
+        F_FA = _mm(F_UA, _hinge((kx[h, 0], kx[h, 1], kx[h, 2], kx[h, 3], kx[h, 4], kx[h, 5], kx[h, 6], kx[h, 7], kx[h, 8]),
+                                (kk[h, 0], kk[h, 1], kk[h, 2], kk[h, 3], kk[h, 4], kk[h, 5], kk[h, 6], kk[h, 7], kk[h, 8]),
+                                x[o + 5]))
+        wrist = _moved(elbow, F_FA, (rest[g + 1, 0], rest[g + 1, 1], rest[g + 1, 2]))
+        start[g, 0], start[g, 1], start[g, 2] = shoulder
+        end[g, 0], end[g, 1], end[g, 2] = elbow
         start[g + 1, 0], start[g + 1, 1], start[g + 1, 2] = elbow
-        F_FA = _mm(F_UA, _hinge(kx, kk, side, x[o + 5]))
-        _put(end, g + 1, elbow, F_FA, rest[g + 1])
+        end[g + 1, 0], end[g + 1, 1], end[g + 1, 2] = wrist
     F_P = _mm(F_T, _mm(_rz(x[21]), _rx(x[22])))
     for side in range(2):
         o = 23 + 4 * side
         g = 6 + 2 * side
-        hp = _put(start, g, pelvis, F_P, hip[side])
+        hp = _moved(pelvis, F_P, (hip[side, 0], hip[side, 1], hip[side, 2]))
         F_TH = _mm(F_P, _mm(_mm(_ry(x[o]), _rx(x[o + 1])), _rz(x[o + 2])))
-        knee = _put(end, g, hp, F_TH, rest[g])
+        knee = _moved(hp, F_TH, (rest[g, 0], rest[g, 1], rest[g, 2]))
+        h = 2 + side
+        F_SH = _mm(F_TH, _hinge((kx[h, 0], kx[h, 1], kx[h, 2], kx[h, 3], kx[h, 4], kx[h, 5], kx[h, 6], kx[h, 7], kx[h, 8]),
+                                (kk[h, 0], kk[h, 1], kk[h, 2], kk[h, 3], kk[h, 4], kk[h, 5], kk[h, 6], kk[h, 7], kk[h, 8]),
+                                x[o + 3]))
+        ankle = _moved(knee, F_SH, (rest[g + 1, 0], rest[g + 1, 1], rest[g + 1, 2]))
+        start[g, 0], start[g, 1], start[g, 2] = hp
+        end[g, 0], end[g, 1], end[g, 2] = knee
         start[g + 1, 0], start[g + 1, 1], start[g + 1, 2] = knee
-        F_SH = _mm(F_TH, _hinge(kx, kk, 2 + side, x[o + 3]))
-        _put(end, g + 1, knee, F_SH, rest[g + 1])
+        end[g + 1, 0], end[g + 1, 1], end[g + 1, 2] = ankle
 
 
 def _within_limits_one_impl(x, lo, hi):
@@ -584,9 +599,11 @@ def _forward_points_impl(x, rest, clav, hip, kx, kk, radii, lengths, lo, hi, pai
 
 if _nb is not None:
     _prange = _nb.prange
-    _jit_inline = _nb.njit(cache=True, inline="always")
-    for _f in (_rx, _ry, _rz, _mm, _hinge, _put):
-        globals()[_f.__name__] = _jit_inline(_f)
+    # plain (not inline="always") numba functions: they take only scalars and tuples, so
+    # LLVM inlines them at no cost, while numba's own inlining made the first compile of
+    # the kernels that use them several times slower
+    for _f in (_rx, _ry, _rz, _mm, _hinge, _moved):
+        globals()[_f.__name__] = _nb.njit(cache=True)(_f)
     _forward_one = _nb.njit(cache=True)(_forward_one_impl)
     _within_limits_one = _nb.njit(cache=True)(_within_limits_one_impl)
     _intersecting_one = _nb.njit(cache=True)(_intersecting_one_impl)

@@ -13,8 +13,9 @@ Euler angles component by component is wrong when they wrap (a yaw of
 * every angle is finally moved by a multiple of 2 pi to lie nearest to the
   best particle's value, so unwrapped angles (yaw) stay continuous.
 
-:func:`weighted_mean` is one compiled pass over the particles (it runs once
-per frame in the filter, and was a tenth of a 40 x 5 step in NumPy and scipy);
+:func:`weighted_mean` is one compiled pass over the particles and one batched
+SVD of the six groups' sums (it runs once per frame in the filter, and was a
+tenth of a 40 x 5 step with a scipy ``Rotation`` per group);
 :func:`weighted_mean_numpy` is the reference it is tested against.
 """
 
@@ -56,7 +57,24 @@ def weighted_mean(x: np.ndarray, W: np.ndarray) -> np.ndarray:
     if _kernel is None:  # pragma: no cover
         return weighted_mean_numpy(x, W)
     out = np.empty(x.shape[1])
-    _kernel(x, W, _GROUP_START, _GROUP_ZYX, _CIRCULAR, out)
+    M = np.empty((len(ROTATION_GROUPS), 3, 3))
+    best = _kernel(x, W, _GROUP_START, _GROUP_ZYX, _CIRCULAR, out, M)
+    # the chordal mean of each group: the rotation nearest sum_i W_i R_i (SVD, all six at once)
+    U, _, Vt = np.linalg.svd(M)
+    U[:, :, 2] *= np.sign(np.linalg.det(U @ Vt))[:, None]
+    Q = U @ Vt
+    # back to Euler angles, middle angle in [-pi/2, pi/2] (as scipy's as_euler)
+    z, y = _GROUP_START[_GROUP_ZYX], _GROUP_START[~_GROUP_ZYX]
+    q = Q[_GROUP_ZYX]                                  # Rz(a) Ry(b) Rx(c)
+    out[z + 1] = np.arctan2(-q[:, 2, 0], np.hypot(q[:, 2, 1], q[:, 2, 2]))
+    out[z] = np.arctan2(q[:, 1, 0], q[:, 0, 0])
+    out[z + 2] = np.arctan2(q[:, 2, 1], q[:, 2, 2])
+    q = Q[~_GROUP_ZYX]                                 # Ry(a) Rx(b) Rz(c)
+    out[y + 1] = np.arctan2(-q[:, 1, 2], np.hypot(q[:, 0, 2], q[:, 2, 2]))
+    out[y] = np.arctan2(q[:, 0, 2], q[:, 2, 2])
+    out[y + 2] = np.arctan2(q[:, 1, 0], q[:, 1, 1])
+    ref = x[best, 3:]
+    out[3:] = ref + (out[3:] - ref + np.pi) % (2 * np.pi) - np.pi
     return out
 
 
@@ -75,8 +93,10 @@ def weighted_mean_numpy(x: np.ndarray, W: np.ndarray) -> np.ndarray:
     return out
 
 
-def _kernel_impl(x, W, group_start, group_zyx, circular, out):
-    N, D = x.shape
+def _kernel_impl(x, W, group_start, group_zyx, circular, out, M):
+    """One pass over the particles: the translation and circular means into out, each
+    rotation group's sum_i W_i R_i into M (G, 3, 3); returns the index of the best particle."""
+    N = x.shape[0]
     best = 0
     for n in range(N):
         if W[n] > W[best]:
@@ -94,37 +114,19 @@ def _kernel_impl(x, W, group_start, group_zyx, circular, out):
             sn += W[n] * np.sin(x[n, d])
             cs += W[n] * np.cos(x[n, d])
         out[d] = np.arctan2(sn, cs)
-    M = np.empty((3, 3))
     for gi in range(group_start.shape[0]):
         i = group_start[gi]
-        zyx = group_zyx[gi]
-        M[:] = 0.0
+        M[gi] = 0.0
         for n in range(N):
-            if zyx:
+            if group_zyx[gi]:
                 R = _mm(_mm(_rz(x[n, i]), _ry(x[n, i + 1])), _rx(x[n, i + 2]))
             else:
                 R = _mm(_mm(_ry(x[n, i]), _rx(x[n, i + 1])), _rz(x[n, i + 2]))
             w = W[n]
             for a in range(3):
                 for b in range(3):
-                    M[a, b] += w * R[3 * a + b]
-        U, _, Vt = np.linalg.svd(M)
-        Q = U @ Vt
-        if np.linalg.det(Q) < 0:          # reflection: flip the last singular direction
-            for a in range(3):
-                U[a, 2] = -U[a, 2]
-            Q = U @ Vt
-        if zyx:      # Q = Rz(a) Ry(b) Rx(c)
-            out[i + 1] = np.arctan2(-Q[2, 0], np.hypot(Q[2, 1], Q[2, 2]))
-            out[i] = np.arctan2(Q[1, 0], Q[0, 0])
-            out[i + 2] = np.arctan2(Q[2, 1], Q[2, 2])
-        else:        # Q = Ry(a) Rx(b) Rz(c)
-            out[i + 1] = np.arctan2(-Q[1, 2], np.hypot(Q[0, 2], Q[2, 2]))
-            out[i] = np.arctan2(Q[0, 2], Q[2, 2])
-            out[i + 2] = np.arctan2(Q[1, 0], Q[1, 1])
-    for d in range(3, D):
-        ref = x[best, d]
-        out[d] = ref + (out[d] - ref + np.pi) % (2 * np.pi) - np.pi
+                    M[gi, a, b] += w * R[3 * a + b]
+    return best
 
 
 try:
