@@ -32,7 +32,8 @@ evaluates and encodes whole chunks with a renderer of its own, and this process 
 the encoded chunks in frame order as they come back (at most two chunks per worker in
 flight).  Threads would not scale the same way: a GL context belongs to one thread, and
 the renderer's per-primitive Python work holds the GIL.  The workers start
-before the load stage (their imports overlap it) and get the loaded scene through one
+before the load stage (their imports overlap it; after it if the scene's clip ranges say
+it is short, :func:`_frames_hint`) and get the loaded scene through one
 pickle file; they are forked (no imports to repeat) unless this process has already made
 a GL context, which a child must not inherit (then spawned, :func:`start_method`).  Each
 worker gives Mesa's llvmpipe ``cores // N`` render threads (``LP_NUM_THREADS``, unless
@@ -444,10 +445,11 @@ def generate(spec, out_path, *, frames: int | None = None, renderer=None, worker
     out_path = Path(out_path)
     frames_ok = frames is None or (isinstance(frames, int) and not isinstance(frames, bool) and frames >= 1)
 
-    # worker processes start before the load stage, so that their imports overlap it
+    # worker processes start before the load stage, so that their imports overlap it (unless the
+    # scene looks short: then after it, if at all)
     pool, n_proc = None, 1
     if renderer is None and processes != 1 and frames_ok:
-        guess = frames or (prepared.motion.n_frames if prepared is not None else 10 ** 9)
+        guess = frames or (prepared.motion.n_frames if prepared is not None else _frames_hint(spec))
         n_proc = auto_processes(guess) if processes is None else processes
         if n_proc > 1:
             pool = _start_pool(n_proc, spec.render.backend)
@@ -462,9 +464,13 @@ def generate(spec, out_path, *, frames: int | None = None, renderer=None, worker
             if not frames_ok or frames > F:
                 raise ValueError(f"generate: frames must be an integer in 1..{F} (the scene has {F}), got {frames!r}")
             F = frames
-        if pool is not None and processes is None and auto_processes(F) == 1:
-            pool.shutdown(wait=False, cancel_futures=True)       # fewer frames than guessed: stay here
-            pool, n_proc = None, 1
+        if renderer is None and processes is None:     # the guess against the real frame count
+            if pool is not None and auto_processes(F) == 1:
+                pool.shutdown(wait=False, cancel_futures=True)   # fewer frames than guessed: stay here
+                pool, n_proc = None, 1
+            elif pool is None and auto_processes(F) > 1:
+                n_proc = auto_processes(F)
+                pool = _start_pool(n_proc, spec.render.backend)
         stats.cameras = len(cameras)
         stats.processes = n_proc if pool is not None else 1
         deg = spec.degradations
@@ -525,6 +531,16 @@ def start_method() -> str:
     if "fork" in multiprocessing.get_all_start_methods() and not (backend and backend.contexts_created()):
         return "fork"
     return "spawn"
+
+
+def _frames_hint(spec) -> int:
+    """A guess at a scene's frame count before loading it, to start worker processes early: the
+    clips' source frame ranges where every clip gives one (MoCap is rarely captured slower
+    than it is rendered), else "many"."""
+    clips = getattr(spec, "clips", ())
+    if clips and all(c.stop is not None for c in clips):
+        return sum(max(0, c.stop - (c.start or 0)) for c in clips)
+    return 10 ** 9
 
 
 def _start_pool(n: int, backend: str):
