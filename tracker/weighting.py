@@ -493,7 +493,9 @@ def coverage_errors(model: B.BodyModel, x: np.ndarray, evidence: Evidence,
 #   costs two atomic reference-count updates per array argument, which in the inner
 #   loop cost more than the arithmetic (10 atomics per sample made it 5x slower);
 # * ``fastmath={"contract"}`` only: a * b + c as one fused instruction (one rounding
-#   instead of two, nothing reordered), about 15 % faster.
+#   instead of two, nothing reordered), about 15 % faster;
+# * a camera without tangential distortion (p1 = p2 = 0, as most calibrations) runs a
+#   loop without those terms: the same numbers, about 15 % faster.
 #
 # ``log_weights`` runs one fused kernel, ``_loglik_kernel``: per particle the joint
 # limits, forward kinematics and the intersection test (:mod:`tracker.body`'s compiled
@@ -547,6 +549,7 @@ def _particle_errors_impl(start, end, n, radii, R, t, K, dist, max_r2, sample_s,
         k1, k2, p1, p2, k3 = dist[c, 0], dist[c, 1], dist[c, 2], dist[c, 3], dist[c, 4]
         fx, skew, cx, fy, cy = K[c, 0, 0], K[c, 0, 1], K[c, 0, 2], K[c, 1, 1], K[c, 1, 2]
         mr2 = max_r2[c]
+        radial_only = p1 == 0.0 and p2 == 0.0      # no tangential distortion: a cheaper loop
         base_f = float(c * H * W)
         Wf = float(W)
         e_sum = 0.0
@@ -588,8 +591,12 @@ def _particle_errors_impl(start, end, n, radii, R, t, K, dist, max_r2, sample_s,
                 y = yc * iz
                 r2 = x * x + y * y
                 radial = 1.0 + r2 * (k1 + r2 * (k2 + r2 * k3))
-                xd = x * radial + 2.0 * p1 * x * y + p2 * (r2 + 2.0 * x * x)
-                yd = y * radial + p1 * (r2 + 2.0 * y * y) + 2.0 * p2 * x * y
+                if radial_only:     # the same numbers as the general case when p1 = p2 = 0
+                    xd = x * radial
+                    yd = y * radial
+                else:
+                    xd = x * radial + 2.0 * p1 * x * y + p2 * (r2 + 2.0 * x * x)
+                    yd = y * radial + p1 * (r2 + 2.0 * y * y) + 2.0 * p2 * x * y
                 u = np.rint(fx * xd + skew * yd + cx)
                 v = np.rint(fy * yd + cy)
                 ok = front & (r2 <= mr2) & (u >= 0.0) & (u < W) & (v >= 0.0) & (v < H)

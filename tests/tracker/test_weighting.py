@@ -234,3 +234,22 @@ def test_log_weights_accepts_one_configuration_and_a_custom_pattern(regress_seq)
                                log_weights_numpy(seq.body, x, ev, pattern=dense), rtol=0, atol=1e-12)
     with pytest.raises(ValueError, match=r"\(N, 31\)"):
         log_weights(seq.body, np.zeros((3, 30)), ev)
+
+
+def test_full_lens_model_matches_the_reference(regress_seq, rng):
+    """Cameras with every distortion term (k1 k2 p1 p2 k3) take the kernel's general path."""
+    import dataclasses
+
+    from tracker.weighting import log_weights_numpy
+
+    seq = regress_seq
+    cams = [dataclasses.replace(c, dist=np.array([-0.2, 0.05, 0.002 * (-1) ** i, -0.001, 0.01]))
+            for i, c in enumerate(seq.cameras)]
+    ev = Evidence(cams, seq.silhouettes[15], seq.edges[15])
+    x = _mixed_particles(seq, 15, rng)
+    a, b = log_weights(seq.body, x, ev), log_weights_numpy(seq.body, x, ev)
+    np.testing.assert_array_equal(np.isfinite(a), np.isfinite(b))
+    np.testing.assert_allclose(a[np.isfinite(a)], b[np.isfinite(b)], rtol=0, atol=1e-12)
+    plain = log_weights(seq.body, x, _evidence(seq, 15))
+    ok = np.isfinite(a)
+    assert np.abs(a[ok] - plain[ok]).max() > 1e-3                        # the lens terms are used
