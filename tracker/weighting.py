@@ -329,11 +329,14 @@ def errors(model: B.BodyModel, x: np.ndarray, evidence: Evidence,
     if _kernel is None:
         return errors_numpy(model, x, evidence, pattern, pose)
     pattern = pattern or _DEFAULT_PATTERN
-    pose = pose or B.forward(model, x)
-    N = pose.start.shape[0]
+    if pose is None:
+        start, end, _ = B.forward_points(model, x)          # compiled forward kinematics
+    else:
+        start, end = np.ascontiguousarray(pose.start), np.ascontiguousarray(pose.end)
+    N = start.shape[0]
     C, H, W = evidence.shape
     out_edge, out_sil = np.empty((N, C)), np.empty((N, C))
-    _kernel(np.ascontiguousarray(pose.start), np.ascontiguousarray(pose.end), model.radii,
+    _kernel(start, end, model.radii,
             evidence.R, evidence.t, evidence.K, evidence.dist, evidence.max_r2,
             pattern.s, pattern.u, pattern.n_edge, pattern.n_samples, evidence.edge, evidence.sil, COST_LUT, H, W,
             out_edge, out_sil)
@@ -456,7 +459,9 @@ def coverage_errors(model: B.BodyModel, x: np.ndarray, evidence: Evidence,
     """Per-camera coverage error ``(N, C)`` in [0, 1]: the share of foreground samples left uncovered."""
     if _coverage_kernel is None:
         return coverage_errors_numpy(model, x, evidence, pose)
-    pose = pose or B.forward(model, x)
+    if pose is None:
+        start, end, _ = B.forward_points(model, x)          # compiled forward kinematics
+        pose = B.Pose(joints=None, start=start, end=end, frames=None)
     uv, counts = evidence.foreground_samples()
     N, C = pose.start.shape[0], evidence.shape[0]
     out = np.empty((N, C))
