@@ -551,7 +551,13 @@ def _start_pool(n: int, backend: str):
 
     # llvmpipe's render threads: the processes share the cores (unless the user chose)
     lp = None if "LP_NUM_THREADS" in os.environ else str(max(1, available_cores() // n))
-    pool = ProcessPoolExecutor(max_workers=n, mp_context=multiprocessing.get_context(start_method()),
+    method = start_method()
+    if method == "fork" and backend == "pyrender":
+        # imported once here (no GL context yet, so forking stays safe) instead of once per child
+        from bpfsim.render.pyrender_backend import import_pyrender
+
+        import_pyrender()
+    pool = ProcessPoolExecutor(max_workers=n, mp_context=multiprocessing.get_context(method),
                                initializer=_worker_init, initargs=(lp,))
     for _ in range(n):
         pool.submit(_worker_warm, backend)
