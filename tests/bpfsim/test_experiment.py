@@ -190,10 +190,15 @@ def test_shipped_experiment_files_parse():
         exp = load_experiment(SCENES / f"{name}.toml")
         assert exp.name == name and exp.seeds == (1, 2, 3, 4, 5) and exp.output == Path("out") / name
         extra = 2 if hybrid else 0         # hybrid-diag and hybrid-cov
+        vel = 3 if hybrid else 0           # apf-, hmm- and hybrid-diag-vel (root velocity, beyond the paper)
         assert [(r.method, r.particles, r.layers) for r in exp.runs] == \
-            [("apf", particles, 5), ("hmm", particles, 5)] * 3 + [("hybrid", particles, 5)] * extra
-        assert [r.terms[-1] for r in exp.runs] == ["silhouette"] * 4 + ["coverage"] * 2 + ["silhouette", "coverage"][:extra]
-        assert [r.noise_cov for r in exp.runs] == ["full"] * 2 + ["diagonal"] * 2 + ["full"] * 2 + ["diagonal", "full"][:extra]
+            [("apf", particles, 5), ("hmm", particles, 5)] * 3 + [("hybrid", particles, 5)] * extra + \
+            [(m, particles, 5) for m in ("apf", "hmm", "hybrid")][:vel]
+        assert [r.terms[-1] for r in exp.runs] == \
+            ["silhouette"] * 4 + ["coverage"] * 2 + ["silhouette", "coverage"][:extra] + ["silhouette"] * vel
+        assert [r.noise_cov for r in exp.runs] == \
+            ["full"] * 2 + ["diagonal"] * 2 + ["full"] * 2 + ["diagonal", "full"][:extra] + ["diagonal"] * vel
+        assert [r.root_velocity_s for r in exp.runs] == [0.0] * (6 + extra) + [0.33] * vel
         # the figures show the paper's pair (and the hybrid where it runs)
         assert exp.figures.runs == ("apf-diag", "hmm-diag") + (("hybrid-diag",) if hybrid else ())
         assert exp.scene.is_file() and exp.pca_floor
