@@ -72,8 +72,9 @@ For example, with the project at ``/shared/bpf`` everywhere::
     # anywhere that mounts /shared/bpf
     cd /shared/bpf && tools/run bpfsim experiment scenes/budget-walk.toml --scheduler tcp://SCHEDULER:8786
 
-Tasks also limit BLAS and numba to one thread themselves (threadpoolctl,
-``numba.set_num_threads``), for workers started without those variables.
+Tasks also limit BLAS, numba and OpenCV to one thread themselves (threadpoolctl,
+``numba.set_num_threads``, ``cv2.setNumThreads``), for workers started without those
+variables (OpenCV's thread pool ignores them).
 A worker imports the project once, when it starts: restart the workers after
 the code changes, or their runs are those of the code they started with.
 """
@@ -164,6 +165,9 @@ def _on_worker(cwd: str):
         numba.set_num_threads(1)
     except (ImportError, ValueError):       # pragma: no cover - numba is a dependency
         pass
+    import cv2
+
+    cv2.setNumThreads(1)                    # OpenCV's own pool (evidence maps) ignores OMP_NUM_THREADS
     from threadpoolctl import threadpool_limits
 
     with threadpool_limits(limits=1):
