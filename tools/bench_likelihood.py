@@ -41,18 +41,8 @@ from pathlib import Path
 import numpy as np
 
 ROOT = Path(__file__).resolve().parents[1]
-
-
-def load(sequence: Path | None):
-    from bpfsim.seqio import read_sequence
-
-    if sequence is None:
-        sequence = ROOT / "out" / "walk-s16.mcap"
-        if not sequence.exists():
-            from bpfsim.cli import main as cli
-
-            cli(["generate", str(ROOT / "scenes" / "walk-s16.toml"), "-o", str(sequence)])
-    return sequence, read_sequence(sequence)
+sys.path.insert(0, str(ROOT / "tools"))
+from bench_track import load  # noqa: E402  (the same sequence, generated once when missing)
 
 
 def us_per_evaluation(seq, ev, n: int, target_s: float = 0.25) -> tuple[float, float]:
