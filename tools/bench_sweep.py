@@ -100,11 +100,10 @@ def main(argv=None) -> int:
     from bpfsim.experiment import ensure_models, load_experiment
     from bpfsim.runlog import read_run, same_run
 
-    seq = ROOT / "out" / "walk-s16.mcap"
-    if not seq.exists():
-        from bpfsim.cli import main as cli
+    sys.path.insert(0, str(ROOT / "tools"))
+    from bench_track import walk_sequence
 
-        cli(["generate", str(ROOT / "scenes" / "walk-s16.toml"), "-o", str(seq)])
+    seq = walk_sequence()
     args.work.mkdir(parents=True, exist_ok=True)
     path = args.work / "bench-sweep.toml"
     path.write_text(experiment_text(seq, args.work / "out", args.seeds, args.frames, args.particles, args.layers))

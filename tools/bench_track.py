@@ -27,15 +27,20 @@ import numpy as np
 ROOT = Path(__file__).resolve().parents[1]
 
 
+def walk_sequence() -> Path:
+    """out/walk-s16.mcap, generated from scenes/walk-s16.toml the first time."""
+    sequence = ROOT / "out" / "walk-s16.mcap"
+    if not sequence.exists():
+        from bpfsim.cli import main as cli
+
+        cli(["generate", str(ROOT / "scenes" / "walk-s16.toml"), "-o", str(sequence)])
+    return sequence
+
+
 def load(sequence: Path | None):
     from bpfsim.seqio import read_sequence
 
-    if sequence is None:
-        sequence = ROOT / "out" / "walk-s16.mcap"
-        if not sequence.exists():
-            from bpfsim.cli import main as cli
-
-            cli(["generate", str(ROOT / "scenes" / "walk-s16.toml"), "-o", str(sequence)])
+    sequence = walk_sequence() if sequence is None else sequence
     return sequence, read_sequence(sequence)
 
 
