@@ -27,20 +27,37 @@ decodes a valid file this decoder does not take), so the fast path changes
 speed, never results (tested against OpenCV on every filter type and on
 mutated files).  The compiled pass only indexes inside the row it works on.
 
-zlib and the compiled pass release the GIL (``nogil``), so a reader thread decodes
-while the main thread tracks.  The compiled pass is cached on disk
-(``cache=True``; ``tools/setup.sh`` compiles it once).
+Threads
+-------
+A reader thread decodes frames while the main thread tracks, so the decoding
+must not need Python's interpreter lock (the GIL): every time a thread comes
+back from C code to Python while the other thread runs Python, it may wait up to
+the interpreter's switch interval (5 ms) for the lock.  Decoding each PNG through
+``zlib.decompress`` and then the compiled pass costs several such returns per
+image; with the main thread running the filter, a 3 ms frame took 10 ms.  So
+:func:`decode_frame` does all the images of a frame in *one* compiled call that
+never takes the GIL: zlib's own C ``uncompress`` is called from the compiled code
+(the C library, ``libz``, through ``ctypes``; its address is passed as an
+argument, so the compiled function can still be cached on disk), then the row
+filters are undone.  Only the chunk walk above (a few microseconds an image) is
+Python.  Where no ``libz`` can be loaded, the same checks run through Python's
+``zlib`` module instead, image by image.
+
+The compiled functions are cached on disk (``cache=True``; ``tools/setup.sh``
+compiles them once).
 """
 
 from __future__ import annotations
 
+import ctypes
 import struct
+import sys
 import zlib
 
 import numpy as np
 from numba import njit
 
-__all__ = ["decode", "SIGNATURE"]
+__all__ = ["decode", "decode_frame", "SIGNATURE"]
 
 #: the 8 bytes every PNG starts with
 SIGNATURE = b"\x89PNG\r\n\x1a\n"
@@ -140,22 +157,51 @@ def _chunks(data: bytes):
     return width, height, b"".join(idat)
 
 
-def decode(data: bytes, out: np.ndarray | None = None) -> np.ndarray | None:
-    """Decode PNG ``data`` (8-bit grey; see the module docs) into ``out`` or a new array.
+def _load_uncompress():
+    """zlib's ``uncompress(dest, destLen*, source, sourceLen)`` from the C library, or None."""
+    names = ("libz.dylib",) if sys.platform == "darwin" else ("zlib1.dll",) if sys.platform == "win32" else ("libz.so.1",)
+    for name in names:
+        try:
+            fn = ctypes.CDLL(name).uncompress
+        except (OSError, AttributeError):
+            continue
+        fn.argtypes = [ctypes.c_void_p, ctypes.c_void_p, ctypes.c_void_p, ctypes.c_ulong]
+        fn.restype = ctypes.c_int
+        return fn
+    return None
 
-    Returns the ``(H, W)`` uint8 image, or None when the data is not a PNG this
-    decoder takes or does not check out (CRC, Adler-32, size, filter type): then
-    the caller uses OpenCV.  ``out`` must have the image's shape, be uint8,
-    C-contiguous and writeable, else None is returned too; ``out`` is only
-    written when the decode succeeds.
-    """
-    got = _chunks(bytes(data))
-    if got is None:
-        return None
-    width, height, stream = got
-    if out is not None and (out.shape != (height, width) or out.dtype != np.uint8 or not out.flags.c_contiguous
-                            or not out.flags.writeable):
-        return None
+
+#: zlib's C ``uncompress``, called from compiled code (None: no libz, Python's zlib instead)
+_UNCOMPRESS = _load_uncompress()
+
+
+@njit(cache=True, nogil=True)
+def _inflate_unfilter(uncompress, streams, starts, ends, height, width, out, raw, status):
+    """Inflate ``streams[starts[i]:ends[i]]`` and undo its row filters into ``out[i]`` (flat), for every
+    ``i`` whose ``status[i]`` is 0; sets ``status[i]`` to 1 when the stream does not inflate to exactly
+    ``height x (1 + width)`` bytes (zlib checks its header and Adler-32) or a row has an unknown filter.
+    ``out[i]`` is only written when the image passed those checks.  ``raw`` is scratch of one byte more
+    than an inflated image: more is never inflated (no zip bomb)."""
+    size = height * (width + 1)
+    got = np.empty(1, np.uint64)
+    for i in range(starts.size):
+        if status[i] != 0:
+            continue
+        got[0] = raw.size
+        n = ends[i] - starts[i]
+        src = streams[starts[i]:ends[i]] if n > 0 else streams[0:0]
+        if n <= 0 or uncompress(raw.ctypes.data, got.ctypes.data, src.ctypes.data, n) != 0 or got[0] != size:
+            status[i] = 1
+            continue
+        for y in range(height):
+            if raw[y * (width + 1)] > 4:
+                status[i] = 1
+        if status[i] == 0 and _unfilter(raw, height, width, 1, out[i]) != 0:
+            status[i] = 1
+
+
+def _inflate_python(stream: bytes, height: int, width: int) -> np.ndarray | None:
+    """The inflated rows of ``stream`` checked as :func:`_inflate_unfilter` does, by Python's zlib."""
     size = height * (width + 1)
     try:
         z = zlib.decompressobj()
@@ -167,6 +213,65 @@ def decode(data: bytes, out: np.ndarray | None = None) -> np.ndarray | None:
     raw = np.frombuffer(raw, np.uint8)
     if raw[::width + 1].max() > 4:                  # an unknown row filter: checked before out is written
         return None
+    return raw
+
+
+def decode_frame(datas, out: np.ndarray) -> np.ndarray:
+    """Decode the grey PNGs ``datas`` (N of them) into ``out`` (N, H, W) uint8, C-contiguous.
+
+    Returns a (N,) bool array: True where image ``i`` was decoded into ``out[i]``;
+    False where it is not a PNG this decoder takes, has another size than
+    ``(H, W)``, or does not check out -- then ``out[i]`` is untouched and the
+    caller decodes it by OpenCV (which gives the error for a damaged file).  All
+    the images are inflated and unfiltered in one compiled call that runs
+    without the GIL (see the module docs).
+    """
+    N, H, W = out.shape
+    if out.dtype != np.uint8 or not out.flags.c_contiguous or not out.flags.writeable:
+        raise ValueError("decode_frame: out must be a writeable, C-contiguous uint8 (N, H, W) array")
+    if len(datas) != N:
+        raise ValueError(f"decode_frame: {len(datas)} PNGs for {N} images")
+    status = np.zeros(N, np.int64)
+    parts, starts, ends, pos = [], np.zeros(N, np.int64), np.zeros(N, np.int64), 0
+    for i, data in enumerate(datas):
+        got = _chunks(bytes(data))
+        if got is None or got[:2] != (W, H) or W * H == 0:
+            status[i] = 1
+            continue
+        parts.append(got[2])
+        starts[i], pos = pos, pos + len(got[2])
+        ends[i] = pos
+    flat = out.reshape(N, H * W)
+    if _UNCOMPRESS is not None:
+        if (status == 0).any():
+            streams = np.frombuffer(b"".join(parts), np.uint8)
+            _inflate_unfilter(_UNCOMPRESS, streams, starts, ends, H, W, flat,
+                              np.empty(H * (W + 1) + 1, np.uint8), status)
+        return status == 0
+    stream = b"".join(parts)
+    for i in np.flatnonzero(status == 0):
+        raw = _inflate_python(stream[starts[i]:ends[i]], H, W)
+        if raw is None or _unfilter(raw, H, W, 1, flat[i]) != 0:
+            status[i] = 1
+    return status == 0
+
+
+def decode(data: bytes, out: np.ndarray | None = None) -> np.ndarray | None:
+    """Decode PNG ``data`` (8-bit grey; see the module docs) into ``out`` or a new array.
+
+    Returns the ``(H, W)`` uint8 image, or None when the data is not a PNG this
+    decoder takes or does not check out (CRC, Adler-32, size, filter type): then
+    the caller uses OpenCV.  ``out`` must have the image's shape, be uint8,
+    C-contiguous and writeable, else None is returned too; ``out`` is only
+    written when the decode succeeds.
+    """
+    data = bytes(data)
+    got = _chunks(data)
+    if got is None:
+        return None
+    width, height, _ = got
+    if out is not None and (out.shape != (height, width) or out.dtype != np.uint8 or not out.flags.c_contiguous
+                            or not out.flags.writeable):
+        return None
     img = np.empty((height, width), np.uint8) if out is None else out
-    _unfilter(raw, height, width, 1, img.reshape(-1))
-    return img
+    return img if decode_frame((data,), img.reshape(1, height, width))[0] else None

@@ -726,26 +726,31 @@ class _FrameStore:
     """Encoded frames of a sequence and the ones decoded so far (see :class:`LazyFrames`)."""
 
     def __init__(self, path: Path, pngs: dict, n_frames: int, n_cameras: int, height: int, width: int,
-                 prefetch: int = PREFETCH):
+                 prefetch: int = PREFETCH, stop: int | None = None):
         self.path, self.pngs = path, pngs
         self.n_frames, self.n_cameras, self.height, self.width = n_frames, n_cameras, height, width
         self.prefetch = max(0, int(prefetch))
+        self.stop = n_frames if stop is None else max(0, min(int(stop), n_frames))   # read ahead only below
         self._jobs: dict = {}            # frame -> Future of {"silhouette": ..., "edges": ...}
         self._done: dict = {}            # the last KEEP_DECODED frames handed out, oldest first
         self._pool = None
 
     def _decode(self, t: int) -> dict:
-        out = {}
-        for kind in ("silhouette", "edges"):
-            arr = np.empty((self.n_cameras, self.height, self.width), np.uint8)
-            for i in range(self.n_cameras):
-                try:
-                    decode_png(self.pngs[(i, kind)][t], arr[i])
-                except ValueError as exc:
-                    raise ValueError(f"{self.path}: frame {t} camera {i}: /cam{i}/{kind}: {exc}") from None
-            arr.flags.writeable = False
-            out[kind] = arr
-        return out
+        from bpfsim.png import decode_frame
+
+        kinds, C = ("silhouette", "edges"), self.n_cameras
+        arr = np.empty((len(kinds), C, self.height, self.width), np.uint8)
+        datas = [self.pngs[(i, kind)][t] for kind in kinds for i in range(C)]
+        # one compiled call for every image of the frame, without the GIL (bpfsim.png); OpenCV for the rest
+        done = decode_frame(datas, arr.reshape(len(kinds) * C, self.height, self.width))
+        for j in np.flatnonzero(~done):
+            kind, i = kinds[j // C], int(j % C)
+            try:
+                decode_png(datas[j], arr[j // C, i])
+            except ValueError as exc:
+                raise ValueError(f"{self.path}: frame {t} camera {i}: /cam{i}/{kind}: {exc}") from None
+        arr.flags.writeable = False
+        return {kind: arr[k] for k, kind in enumerate(kinds)}
 
     def frame(self, t: int) -> dict:
         """Frame ``t`` decoded (from the background thread's work when it got there first)."""
@@ -762,7 +767,7 @@ class _FrameStore:
         for old in [k for k in self._jobs if k < t]:          # walked past: no longer wanted
             self._jobs.pop(old).cancel()
         if self._pool is not None:
-            for k in range(t + 1, min(t + 1 + self.prefetch, self.n_frames)):
+            for k in range(t + 1, min(t + 1 + self.prefetch, self.stop)):
                 if k not in self._jobs:
                     self._jobs[k] = self._pool.submit(self._decode, k)
         done = self._decode(t) if job is None or job.cancelled() else job.result()
@@ -772,7 +777,7 @@ class _FrameStore:
         return done
 
 
-def open_sequence(path, prefetch: int = PREFETCH) -> Sequence:
+def open_sequence(path, prefetch: int = PREFETCH, stop: int | None = None) -> Sequence:
     """Open a sequence MCAP for tracking: metadata and ground truth read, frames decoded lazily.
 
     The same :class:`Sequence` as :func:`read_sequence`, but ``silhouettes`` and
@@ -781,7 +786,9 @@ def open_sequence(path, prefetch: int = PREFETCH) -> Sequence:
     meanwhile on a background thread, so tracking 11 frames of a long sequence
     decodes 11 frames, not all of them, and on two cores decoding overlaps with
     filtering.  Opening walk-s16 (235 frames, 4 cameras) takes about 0.05 s
-    instead of 5 s.  ``images`` is None.
+    instead of 5 s.  ``images`` is None.  With ``stop``, frames from ``stop``
+    on are never read ahead (they still decode when asked for): tracking
+    ``--frames N`` decodes N frames.
 
     Raises
     ------
@@ -794,7 +801,7 @@ def open_sequence(path, prefetch: int = PREFETCH) -> Sequence:
     got = _collect(path, ("silhouette", "edges"))
     cams = got["cameras"]
     store = _FrameStore(path, got.pop("pngs"), got["gt_config"].shape[0], len(cams), cams[0].height,
-                        cams[0].width, prefetch)
+                        cams[0].width, prefetch, stop)
     return Sequence(silhouettes=LazyFrames(store, "silhouette"), edges=LazyFrames(store, "edges"), images=None,
                     **got)
 

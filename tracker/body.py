@@ -607,7 +607,7 @@ if _nb is not None:
     _forward_one = _nb.njit(cache=True)(_forward_one_impl)
     _within_limits_one = _nb.njit(cache=True)(_within_limits_one_impl)
     _intersecting_one = _nb.njit(cache=True)(_intersecting_one_impl)
-    _forward_points_kernel = _nb.njit(parallel=True, cache=True)(_forward_points_impl)
+    _forward_points_kernel = _nb.njit(parallel=True, cache=True, nogil=True)(_forward_points_impl)
 else:  # pragma: no cover
     _prange = range
     _forward_one, _within_limits_one, _intersecting_one = _forward_one_impl, _within_limits_one_impl, _intersecting_one_impl

@@ -756,9 +756,9 @@ if _nb is not None:
     # "contract" lets the compiler fuse a * b + c into one instruction (one rounding instead
     # of two; no reordering): about 15 % faster; results agree with errors_numpy to ~1e-15
     _particle_errors = _nb.njit(cache=True, fastmath={"contract"})(_particle_errors_impl)
-    _kernel = _nb.njit(parallel=True, cache=True, fastmath=False)(_kernel_impl)
-    _loglik_kernel = _nb.njit(parallel=True, cache=True, fastmath=False)(_loglik_impl)
-    _coverage_kernel = _nb.njit(parallel=True, cache=True, fastmath=False)(_coverage_impl)
+    _kernel = _nb.njit(parallel=True, cache=True, fastmath=False, nogil=True)(_kernel_impl)
+    _loglik_kernel = _nb.njit(parallel=True, cache=True, fastmath=False, nogil=True)(_loglik_impl)
+    _coverage_kernel = _nb.njit(parallel=True, cache=True, fastmath=False, nogil=True)(_coverage_impl)
 else:  # pragma: no cover
     _prange = range
     _kernel = _coverage_kernel = _loglik_kernel = None

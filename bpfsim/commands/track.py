@@ -94,7 +94,7 @@ def run_tracking(sequence_path: Path, output: Path, method: str = "apf", models:
     if frames is not None and frames < 1:
         raise InputError(f"--frames must be >= 1, got {frames}")
     # frames decoded as they are tracked, ahead on a background thread (not all of them first)
-    seq = sequence if sequence is not None else open_sequence(sequence_path)
+    seq = sequence if sequence is not None else open_sequence(sequence_path, stop=frames)
     if seq.gt_config.shape[0] < 1:
         raise InputError(f"{sequence_path}: the sequence has no frames to track")
     n = seq.gt_config.shape[0] if frames is None else min(frames, seq.gt_config.shape[0])

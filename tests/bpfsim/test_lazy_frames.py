@@ -38,16 +38,17 @@ def test_open_sequence_gives_what_read_sequence_gives(regress_seq):
 
 
 def _count_decodes(monkeypatch):
+    """The frames decoded (any thread), in order of asking."""
     import bpfsim.seqio as S
 
     calls = []
-    real = S.decode_png
+    real = S._FrameStore._decode
 
-    def counting(data, out=None):
-        calls.append(1)
-        return real(data, out)
+    def counting(self, t):
+        calls.append(t)
+        return real(self, t)
 
-    monkeypatch.setattr(S, "decode_png", counting)
+    monkeypatch.setattr(S._FrameStore, "_decode", counting)
     return calls
 
 
@@ -59,20 +60,18 @@ def test_only_the_frames_asked_for_are_decoded(regress_seq, monkeypatch):
     assert not calls                                         # opening decodes nothing
     lazy.silhouettes[3]
     lazy.edges[3]                                            # the same frame: not decoded again
-    C = regress_seq.n_cameras
     store = lazy.silhouettes._store
     for job in list(store._jobs.values()):                   # let the read-ahead finish
         job.result()
-    assert 2 * C <= len(calls) <= 2 * C * (1 + PREFETCH)
+    assert calls.count(3) == 1 and set(calls) <= set(range(3, 4 + PREFETCH))
 
 
 def test_tracking_a_few_frames_decodes_only_those(regress_seq, tmp_path, monkeypatch):
     from bpfsim.commands.track import run_tracking
-    from bpfsim.seqio import PREFETCH
 
     calls = _count_decodes(monkeypatch)
     run_tracking(regress_seq.path, tmp_path / "r.mcap", particles=6, layers=2, seed=1, frames=4)
-    assert len(calls) <= 2 * regress_seq.n_cameras * (4 + PREFETCH) < 2 * regress_seq.n_cameras * regress_seq.n_frames
+    assert sorted(calls) == [0, 1, 2, 3]                     # each once, and none past --frames
 
 
 def test_a_run_from_the_lazy_sequence_is_the_same_run(regress_seq, tmp_path):

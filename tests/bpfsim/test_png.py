@@ -107,3 +107,55 @@ def test_a_damaged_png_is_never_decoded_into_something_else():
             taken += 1
             assert np.array_equal(got, _cv2(bytes(b)))
     assert taken < 50                       # damage is almost always caught (CRCs)
+
+
+def _frame_pngs(rng, H=490, W=656):
+    """Grey images like a frame's silhouettes and edge maps, and their PNGs as the harness writes them."""
+    imgs = []
+    for k in range(4):
+        a = np.zeros((H, W), np.uint8)
+        a[50 + 20 * k:300, 100 + 30 * k:200 + 40 * k] = 255
+        imgs.append(a)
+        imgs.append(np.clip(rng.normal(100, 50, (H, W)), 0, 255).astype(np.uint8))
+    return imgs, [encode_png(a) for a in imgs]
+
+
+@pytest.fixture(params=["libz", "python-zlib"])
+def inflater(request, monkeypatch):
+    """Both ways of inflating: zlib's C uncompress from compiled code, and Python's zlib module
+    (used where no libz can be loaded)."""
+    if request.param == "libz":
+        assert png._UNCOMPRESS is not None, "libz should load on this machine"
+    else:
+        monkeypatch.setattr(png, "_UNCOMPRESS", None)
+    return request.param
+
+
+def test_a_whole_frame_decodes_in_one_call_as_opencv_decodes_it(inflater):
+    imgs, datas = _frame_pngs(np.random.default_rng(3))
+    out = np.full((len(imgs), 490, 656), 7, np.uint8)
+    ok = png.decode_frame(datas, out)
+    assert ok.all()
+    for a, b, d in zip(out, imgs, datas):
+        assert np.array_equal(a, b) and np.array_equal(a, _cv2(d))
+
+
+def test_a_frame_with_bad_images_decodes_the_good_ones_and_leaves_the_rest_untouched(inflater):
+    rng = np.random.default_rng(4)
+    imgs, datas = _frame_pngs(rng)
+    damaged = bytearray(datas[1])
+    k = len(damaged) - 30                     # inside the compressed data, and its CRC fixed: only zlib can tell
+    damaged[k] ^= 0x5A
+    body_end = len(damaged) - 12 - 4          # IDAT's CRC sits before the 12-byte IEND chunk
+    start = damaged.rfind(b"IDAT", 0, k)
+    damaged[body_end:body_end + 4] = struct.pack(">I", zlib.crc32(bytes(damaged[start:body_end])))
+    wrong_size = encode_png(np.zeros((10, 10), np.uint8))
+    rgb = encode_png(rng.integers(0, 256, (490, 656, 3)).astype(np.uint8))
+    datas[1], datas[4], datas[6] = bytes(damaged), wrong_size, rgb
+    out = np.full((len(imgs), 490, 656), 7, np.uint8)
+    ok = png.decode_frame(datas, out)
+    assert ok.tolist() == [True, False, True, True, False, True, False, True]
+    for i in range(len(imgs)):
+        assert np.array_equal(out[i], imgs[i]) if ok[i] else (out[i] == 7).all()
+    with pytest.raises(ValueError):
+        png.decode_frame(datas[:3], out)
