@@ -320,3 +320,53 @@ def test_jpeg_images_are_smaller_and_leave_the_evidence_unchanged(tmp_path):
     (tmp_path / "bad").mkdir()
     with pytest.raises(ValueError, match=r"render.image_format: .*'png' or 'jpeg'"):
         load_scene(tiny_scene(tmp_path / "bad", extra="image_format = \"webp\"\n"))
+
+
+FORK_AFTER_WORK = r'''
+import sys
+import threading
+from pathlib import Path
+
+if __name__ == "__main__":                          # spawned workers import this file
+    import cv2
+    import numpy as np
+    sys.path.insert(0, sys.argv[1])
+    from bpfsim import generate as G
+    from bpfsim.scene import load_scene
+
+    spec, out = load_scene(Path(sys.argv[2])), Path(sys.argv[3])
+    first = G.start_method()
+    cv2.setNumThreads(2)                            # OpenCV's pool started by work, as an experiment's overlays do
+    a = np.random.default_rng(0).random((1500, 1500)).astype(np.float32)
+    for _ in range(3):
+        cv2.GaussianBlur(a, (15, 15), 3)
+    opencv = G.start_method()
+    stop = threading.Event()
+    reader = threading.Thread(target=stop.wait)     # an idle Python thread, as a tracking run's frame reader
+    reader.start()
+    python = G.start_method()
+    G.generate(spec, out / "p.mcap", processes=2)
+    stop.set()
+    reader.join()
+    G.generate(spec, out / "s.mcap", processes=1, workers=0)
+    print(first, opencv, python, (out / "p.mcap").read_bytes() == (out / "s.mcap").read_bytes())
+'''
+
+
+def test_worker_processes_are_not_forked_from_a_process_that_has_started_threads(tmp_path):
+    """A process that has worked (here OpenCV's thread pool; in an experiment, the overlays of the
+    previous subject) must not fork its render workers: the children hung in OpenCV for ever.
+    A fresh process forks (instant); one with threads spawns, and writes the same bytes."""
+    import os
+    import subprocess
+    import sys
+
+    from tests.conftest import ROOT
+
+    scene = tiny_scene(tmp_path)
+    script = tmp_path / "fork_after_work.py"
+    script.write_text(FORK_AFTER_WORK)
+    proc = subprocess.run([sys.executable, str(script), str(ROOT), str(scene), str(tmp_path)], capture_output=True,
+                          text=True, timeout=300, env={k: v for k, v in os.environ.items() if k != "OMP_NUM_THREADS"})
+    assert proc.returncode == 0, proc.stderr[-2000:]
+    assert proc.stdout.split() == ["fork", "spawn", "spawn", "True"]
