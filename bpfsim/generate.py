@@ -530,35 +530,24 @@ def os_threads() -> int | None:
         return None
 
 
-#: OS threads when this module was imported: NumPy's BLAS and OpenCV each start an idle one at import,
-#: which forking survives; threads started later by work (OpenCV's pool once it has parallelised,
-#: numba's and OpenMP's, a reader thread) may hold locks
-def _threads_at_import() -> int | None:
-    import cv2  # noqa: F401  (the stages need it anyway; imported here so that its idle thread is counted)
-
-    return os_threads()
-
-
-_THREADS_AT_IMPORT = _threads_at_import()
-
-
 def start_method() -> str:
     """How :func:`generate` starts its worker processes: ``"fork"`` (instant; the children share
-    the modules already imported) unless this process has made a GL context -- a forked
-    child would inherit a half-copied llvmpipe -- or has started threads since this module
-    was imported (Python's or native ones) -- a forked child gets only the forking thread,
-    and a lock another thread held stays locked in it for ever: an experiment that had drawn
-    its overlays with OpenCV forked render workers that hung in OpenCV's ``setNumThreads`` --
-    then ``"spawn"`` (a fresh interpreter that imports the stages: 1-2 s per worker)."""
+    the modules already imported) when this process runs one thread and has made no GL context;
+    otherwise ``"spawn"`` (a fresh interpreter that imports the stages: 1-2 s per worker).
+
+    A forked child inherits a half-copied llvmpipe from a GL context, and gets only the forking
+    thread: a lock another thread held stays locked in it for ever.  An experiment that had
+    drawn its overlays (OpenCV's thread pool running) forked render workers that hung in
+    ``cv2.setNumThreads``.  Even idle threads count (NumPy's BLAS starts some at import unless
+    ``OPENBLAS_NUM_THREADS=1``): which of them are safe to fork cannot be told from outside.
+    """
     import multiprocessing
     import sys
     import threading
 
     backend = sys.modules.get("bpfsim.render.pyrender_backend")
-    now = os_threads()
-    quiet = threading.active_count() == 1 and now is not None and _THREADS_AT_IMPORT is not None \
-        and now <= _THREADS_AT_IMPORT
-    if "fork" in multiprocessing.get_all_start_methods() and not (backend and backend.contexts_created()) and quiet:
+    alone = threading.active_count() == 1 and os_threads() == 1
+    if "fork" in multiprocessing.get_all_start_methods() and not (backend and backend.contexts_created()) and alone:
         return "fork"
     return "spawn"
 

@@ -356,7 +356,8 @@ if __name__ == "__main__":                          # spawned workers import thi
 def test_worker_processes_are_not_forked_from_a_process_that_has_started_threads(tmp_path):
     """A process that has worked (here OpenCV's thread pool; in an experiment, the overlays of the
     previous subject) must not fork its render workers: the children hung in OpenCV for ever.
-    A fresh process forks (instant); one with threads spawns, and writes the same bytes."""
+    A fresh single-threaded process forks (instant); one with threads spawns, and writes the
+    same bytes."""
     import os
     import subprocess
     import sys
@@ -367,6 +368,6 @@ def test_worker_processes_are_not_forked_from_a_process_that_has_started_threads
     script = tmp_path / "fork_after_work.py"
     script.write_text(FORK_AFTER_WORK)
     proc = subprocess.run([sys.executable, str(script), str(ROOT), str(scene), str(tmp_path)], capture_output=True,
-                          text=True, timeout=300, env={k: v for k, v in os.environ.items() if k != "OMP_NUM_THREADS"})
+                          text=True, timeout=300, env={**os.environ, "OMP_NUM_THREADS": "1", "OPENBLAS_NUM_THREADS": "1"})
     assert proc.returncode == 0, proc.stderr[-2000:]
     assert proc.stdout.split() == ["fork", "spawn", "spawn", "True"]
