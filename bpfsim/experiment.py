@@ -119,6 +119,8 @@ File format
                                 #   evidence alone, tracker/init.py)
     recover = true              # optional: hold while hidden, re-initialise when lost (tracker/health.py;
                                 #   default false)
+    residual_decay = 0.95       # optional, hybrid only, beyond the paper: factor on the off-activity-space
+                                #   residual handed from frame to frame (tracker/hybrid.py; default 1)
     root_velocity_s = 0.33      # optional, beyond the paper: predict the root's ground position at the
                                 #   velocity of the last 0.33 s of estimates (tracker/motion.py; default 0: off)
 
@@ -205,6 +207,7 @@ class RunSpec:
     init: str = "gt"
     recover: bool = False
     root_velocity_s: float = 0.0
+    residual_decay: float = 1.0
     budget_of: str | None = None       # [budget]: the [[run]] label this run was expanded from
 
 
@@ -465,7 +468,7 @@ def parse_experiment(text: str, path, output: Path | None = None) -> Experiment:
     for k, r in enumerate(runs_raw):
         t = _Table(path, f"run[{k}]", r)
         t.check_keys({"label", "method", "particles", "layers", "survival", "terms", "noise_cov", "refine_layers",
-                      "subject_mean", "init", "recover", "root_velocity_s"})
+                      "subject_mean", "init", "recover", "root_velocity_s", "residual_decay"})
         label = t.name("label")
         if label in labels:
             raise t.error("label", f"{label!r} is used by an earlier run; labels must be distinct")
@@ -494,6 +497,11 @@ def parse_experiment(text: str, path, output: Path | None = None) -> Experiment:
         if "refine_layers" in t.data and method != "hybrid":
             raise t.error("refine_layers", f"applies to method 'hybrid' only, not {method!r}")
         refine = t.integer("refine_layers", 2, lo=1)
+        if "residual_decay" in t.data and method != "hybrid":
+            raise t.error("residual_decay", f"applies to method 'hybrid' only, not {method!r}")
+        decay = t.number("residual_decay", 1.0, lo=0.0, open_=False)
+        if decay > 1.0:
+            raise t.error("residual_decay", f"must be a number in [0, 1], got {decay}")
         if method == "hybrid" and refine >= layers:
             raise t.error("refine_layers", f"must be less than layers ({layers}), got {refine}")
         if budget is not None and "particles" in t.data:
@@ -503,7 +511,8 @@ def parse_experiment(text: str, path, output: Path | None = None) -> Experiment:
                        layers=layers, survival=t.number("survival", 0.5, lo=0.0, hi=1.0),
                        terms=terms, noise_cov=noise_cov, refine_layers=refine,
                        subject_mean=_subject_mean(t), init=init, recover=recover,
-                       root_velocity_s=t.number("root_velocity_s", 0.0, lo=0.0, open_=False))
+                       root_velocity_s=t.number("root_velocity_s", 0.0, lo=0.0, open_=False),
+                       residual_decay=decay)
         if budget is None:
             runs.append(spec)
             continue
@@ -998,7 +1007,7 @@ class TrackJob:
                          seed=self.seed, models=str(models.dir) if models else None, terms=r.terms,
                          noise_cov=r.noise_cov, refine_layers=r.refine_layers, subject_mean=r.subject_mean,
                          subject_clips=self.subject_clips, init=r.init, recover=r.recover,
-                         root_velocity_s=r.root_velocity_s)
+                         root_velocity_s=r.root_velocity_s, residual_decay=r.residual_decay)
 
 
 class RunsFailed(RuntimeError):

@@ -108,6 +108,7 @@ class RunConfig:
     init: str = "gt"                   # how the track starts: "gt" (true pose of frame 0) or "auto" (INITS)
     recover: bool = False              # hold while the person is absent, re-initialise when lost (tracker.health)
     root_velocity_s: float = 0.0       # beyond the paper: window, s, of the root's velocity prediction (tracker.motion); 0: off
+    residual_decay: float = 1.0        # hybrid: factor on the off-activity-space residual handed to the next frame
 
     def __post_init__(self):
         if self.method not in METHODS and not is_plugin(self.method):
@@ -139,6 +140,10 @@ class RunConfig:
         object.__setattr__(self, "recover", bool(self.recover))
         if not (np.isfinite(self.root_velocity_s) and self.root_velocity_s >= 0):
             raise ValueError(f"root_velocity_s must be >= 0 s (0: off), got {self.root_velocity_s!r}")
+        if not (np.isfinite(self.residual_decay) and 0.0 <= self.residual_decay <= 1.0):
+            raise ValueError(f"residual_decay must lie in [0, 1], got {self.residual_decay!r}")
+        if self.residual_decay != 1.0 and self.method != "hybrid":
+            raise ValueError(f"residual_decay applies to method 'hybrid' only, not {self.method!r}")
 
 
 @dataclass
@@ -357,7 +362,8 @@ def _method_dynamics(config: RunConfig, sequence, training_P):
     if config.method == "hybrid":
         from tracker.hybrid import HybridDynamics
 
-        return HybridDynamics(hmm, noise_covariance(models.P_full, config.noise_cov), config.refine_layers)
+        return HybridDynamics(hmm, noise_covariance(models.P_full, config.noise_cov), config.refine_layers,
+                              carry_decay=config.residual_decay)
     return hmm
 
 

@@ -40,6 +40,16 @@ does not change), so what happens to ``rho`` through them is a choice,
     averages the refinement noise away, so the off-space correction found in
     one frame is handed to the next without diffusing: the refinement layers
     start from last frame's correction rather than from the PCA floor.
+    With ``carry_decay`` ``d`` < 1 the prediction layer hands on ``d`` times
+    the estimate's residual.  The weighted mean does not average all of the
+    refinement's noise away: what is left is added again at the next frame,
+    so with ``d = 1`` the residual is partly a random walk of search noise.
+    ``d = 0.95`` (a time constant of 20 frames) bounds that walk and still
+    keeps a correction that persists.  Measured on the leave-one-subject-out
+    walks (20 x 5, seeds 1-3): subject 07 50.4 -> 36.4 mm, and no subject
+    worse by more than 1.1 mm; ``d = 0`` (``carry="none"``) helped 07 as
+    much but lost 4-5 mm on subjects tracked with the population's mean,
+    whose persistent offset the residual had been correcting.
 ``"particle"``
     Each particle keeps its own residual through the HMM layers.  Measured
     worse: a particle's residual is a random walk that the weights do not
@@ -86,10 +96,13 @@ class HybridDynamics:
         s, the refinement layers disperse with ``N(0, s P_r)``.
     carry : {"estimate", "particle", "none"}
         What the HMM layers do with the off-activity-space limb residual.
+    carry_decay : float in [0, 1]
+        ``carry="estimate"``: the share of the estimate's residual handed to the
+        next frame (default 1: all of it, as before this setting existed).
     """
 
     def __init__(self, hmm, P_r: np.ndarray, refine_layers: int = 2, refine_scale: float = 0.25,
-                 carry: str = "estimate"):
+                 carry: str = "estimate", carry_decay: float = 1.0):
         P_r = np.asarray(P_r, float)
         if P_r.shape != (N_DOF, N_DOF) or not np.all(np.isfinite(P_r)):
             raise ValueError(f"P_r must be a finite ({N_DOF}, {N_DOF}) matrix, got shape {P_r.shape}")
@@ -99,6 +112,8 @@ class HybridDynamics:
             raise ValueError(f"refine_scale must be a positive number, got {refine_scale!r}")
         if carry not in CARRY:
             raise ValueError(f"unknown carry {carry!r}; choose one of {list(CARRY)}")
+        if not (np.isfinite(carry_decay) and 0.0 <= carry_decay <= 1.0):
+            raise ValueError(f"carry_decay must lie in [0, 1], got {carry_decay!r}")
         try:
             self._L = np.linalg.cholesky(0.5 * (P_r + P_r.T) + 1e-12 * np.eye(N_DOF))
         except np.linalg.LinAlgError:
@@ -108,6 +123,7 @@ class HybridDynamics:
         self.refine_layers = int(refine_layers)
         self.refine_scale = float(refine_scale)
         self.carry = carry
+        self.carry_decay = float(carry_decay)
         self.model_names = hmm.model_names
         self._rho_estimate = None
 
@@ -149,7 +165,7 @@ class HybridDynamics:
             if self.carry == "particle" or (self.carry == "estimate" and r < R):
                 rho = self.residual(x)
             elif self.carry == "estimate" and self._rho_estimate is not None:
-                rho = self._rho_estimate
+                rho = self._rho_estimate if self.carry_decay == 1.0 else self.carry_decay * self._rho_estimate
             x_new, labels = self.hmm.disperse(x, labels, r - K, R - K, alpha, rng)
             if rho is not None:
                 x_new[:, LIMB_INDEX] += rho

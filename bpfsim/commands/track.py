@@ -50,6 +50,9 @@ def add_parser(sub) -> None:
                    help="beyond the paper: predict the root's ground position at constant velocity, the "
                         "velocity averaged over the last S seconds of estimates (tracker/motion.py; "
                         "default 0: off, a random walk as in the paper)")
+    p.add_argument("--residual-decay", type=float, default=1.0, metavar="D",
+                   help="hybrid, beyond the paper: factor on the off-activity-space limb residual handed from "
+                        "one frame's estimate to the next (tracker/hybrid.py; default 1: all of it)")
     p.add_argument("--seed", type=int, default=None, help="random seed (drawn and recorded if omitted)")
     p.add_argument("--frames", type=int_at_least(1), default=None, help="track only the first N frames")
     p.add_argument("-o", "--output", type=Path, required=True, help="run MCAP to write")
@@ -63,7 +66,7 @@ def run_tracking(sequence_path: Path, output: Path, method: str = "apf", models:
                  frames: int | None = None, quiet: bool = True, sequence=None, config=None,
                  terms=None, noise_cov: str = "full", refine_layers: int = 2, subject_clips=(),
                  subject_mean: str = "auto", init: str = "gt", recover: bool = False,
-                 root_velocity_s: float = 0.0) -> dict:
+                 root_velocity_s: float = 0.0, residual_decay: float = 1.0) -> dict:
     """Load -> track -> write; returns the run summary.
 
     ``sequence`` reuses a loaded sequence (:func:`bpfsim.seqio.read_sequence` or
@@ -87,7 +90,8 @@ def run_tracking(sequence_path: Path, output: Path, method: str = "apf", models:
                            models=str(models) if models else None, noise_cov=noise_cov,
                            subject_clips=tuple(str(c) for c in subject_clips or ()), subject_mean=subject_mean,
                            refine_layers=refine_layers, init=init, recover=recover,
-                           root_velocity_s=root_velocity_s, terms=DEFAULT_TERMS if terms is None else terms)
+                           root_velocity_s=root_velocity_s, residual_decay=residual_decay,
+                           terms=DEFAULT_TERMS if terms is None else terms)
     method, particles, layers, models = config.method, config.particles, config.layers, config.models
     from bpfsim.errors import InputError
 
@@ -146,6 +150,7 @@ def run(args) -> int:
                            terms=None if args.terms is None else [t.strip() for t in args.terms.split(",") if t.strip()],
                            noise_cov=args.noise_cov, refine_layers=args.refine_layers,
                            subject_clips=args.subject_clips or (), subject_mean=args.subject_mean,
-                           init=args.init, recover=args.recover, root_velocity_s=args.root_velocity_s)
+                           init=args.init, recover=args.recover, root_velocity_s=args.root_velocity_s,
+                           residual_decay=args.residual_decay)
     print_json(summary)
     return 0

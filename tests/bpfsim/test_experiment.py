@@ -151,6 +151,8 @@ def test_unknown_key_names_file_and_key(tmp_path, text, key):
     (GOOD + 'terms = ["edge", "shading"]\n', "run[0].terms: must be a non-empty list of names from"),
     (GOOD + "terms = []\n", "run[0].terms: must be a non-empty list"),
     (GOOD + 'noise_cov = "diag"\n', "run[0].noise_cov: must be one of ['full', 'diagonal'], got 'diag'"),
+    (GOOD + "residual_decay = 0.9\n", "run[0].residual_decay: applies to method 'hybrid' only"),
+    (GOOD + '[[run]]\nlabel = "b"\nmethod = "hybrid"\nresidual_decay = 1.5\n', "run[1].residual_decay: must be a number in [0, 1]"),
     (GOOD + '[figures]\nruns = ["b"]\n', "figures.runs: no [[run]] is labelled 'b' (labels: a)"),
     (GOOD + '[figures]\nruns = []\n', "figures.runs: must be a non-empty list of run labels"),
     (GOOD + '[budget]\nparticles = []\n', "budget.particles: must be a non-empty list of particle counts"),
@@ -190,15 +192,17 @@ def test_shipped_experiment_files_parse():
         exp = load_experiment(SCENES / f"{name}.toml")
         assert exp.name == name and exp.seeds == (1, 2, 3, 4, 5) and exp.output == Path("out") / name
         extra = 2 if hybrid else 0         # hybrid-diag and hybrid-cov
-        vel = 3 if hybrid else 0           # apf-, hmm- and hybrid-diag-vel (root velocity, beyond the paper)
+        vel = 4 if hybrid else 0           # apf-, hmm-, hybrid-diag-vel and hybrid-diag-vel-decay (beyond the paper)
         assert [(r.method, r.particles, r.layers) for r in exp.runs] == \
             [("apf", particles, 5), ("hmm", particles, 5)] * 3 + [("hybrid", particles, 5)] * extra + \
-            [(m, particles, 5) for m in ("apf", "hmm", "hybrid")][:vel]
+            [(m, particles, 5) for m in ("apf", "hmm", "hybrid", "hybrid")][:vel]
         assert [r.terms[-1] for r in exp.runs] == \
             ["silhouette"] * 4 + ["coverage"] * 2 + ["silhouette", "coverage"][:extra] + ["silhouette"] * vel
         assert [r.noise_cov for r in exp.runs] == \
             ["full"] * 2 + ["diagonal"] * 2 + ["full"] * 2 + ["diagonal", "full"][:extra] + ["diagonal"] * vel
         assert [r.root_velocity_s for r in exp.runs] == [0.0] * (6 + extra) + [0.33] * vel
+        assert [r.residual_decay for r in exp.runs] == [1.0] * (len(exp.runs) - (1 if hybrid else 0)) + \
+            [0.95] * (1 if hybrid else 0)
         # the figures show the paper's pair (and the hybrid where it runs)
         assert exp.figures.runs == ("apf-diag", "hmm-diag") + (("hybrid-diag",) if hybrid else ())
         assert exp.scene.is_file() and exp.pca_floor

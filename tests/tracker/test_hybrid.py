@@ -80,6 +80,28 @@ def test_hmm_layers_carry_the_residual_as_chosen(hmm, rng):
     assert np.allclose(hyb.residual(x), hyb.residual(x0[None]), atol=1e-9)
 
 
+def test_the_residual_handed_to_the_next_frame_decays_by_carry_decay(hmm, rng):
+    """carry_decay = d: the prediction layer hands on d x the estimate's residual (a random walk of
+    search noise would otherwise build up); the annealing layers after it keep each particle's."""
+    x0 = hmm[1]
+    for d in (1.0, 0.95, 0.5, 0.0):
+        hyb = HybridDynamics(hmm[0], hmm[2].P_full, refine_layers=2, carry_decay=d)
+        x, labels = hyb.initial(x0, 30, rng)
+        x, labels = hyb.disperse(x, labels, 1, 5, 0.5, rng)
+        estimate = x[3]
+        hyb.end_frame(estimate)
+        rho_est = hyb.residual(estimate[None])
+        assert np.linalg.norm(rho_est) > 0.05
+        x, labels = hyb.disperse(x, labels, 5, 5, 0.5, rng)      # the prediction
+        assert np.allclose(hyb.residual(x), np.broadcast_to(d * rho_est, (30, rho_est.shape[1])), atol=1e-9), d
+        rho = hyb.residual(x)
+        x, labels = hyb.disperse(x, labels, 4, 5, 0.5, rng)      # an annealing layer: kept
+        assert np.allclose(hyb.residual(x), rho, atol=1e-9), d
+    for bad in (-0.1, 1.5, float("nan")):
+        with pytest.raises(ValueError, match="carry_decay"):
+            HybridDynamics(hmm[0], hmm[2].P_full, carry_decay=bad)
+
+
 def test_hmm_layers_are_the_hmm_method_counted_from_the_top(hmm):
     """Layer r > K of R is HMM layer r - K of R - K: the same draws as HMMDynamics itself."""
     dyn, x0, _ = hmm
