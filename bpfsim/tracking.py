@@ -454,7 +454,9 @@ def track_sequence(sequence, config: RunConfig, P: np.ndarray | None = None,
                     if r is not None:
                         event = {"frame": t, "after": h.state, "last_good_frame": int(good_t), **r.to_dict()}
                         est = _onto_activity_space(dyn, r.estimate)
-                        pf.start(est)
+                        # from the search's last population, drawn by its weights, not from one point:
+                        # the filter can still choose between the limb hypotheses it holds
+                        pf.start_from(_onto_activity_space(dyn, r.particles), r.weights, est)
                         monitor.restarted()
                         good, good_t = [est], t
                         reinits.append(event)
@@ -500,14 +502,19 @@ def _limb_bank(config: RunConfig, dyn) -> np.ndarray:
 
 
 def _onto_activity_space(dyn, x: np.ndarray) -> np.ndarray:
-    """``x`` (31,) with its limbs' off-activity-space residual removed, for the hybrid dispersion
-    (:class:`tracker.hybrid.HybridDynamics`), which hands the start's residual on from frame to
-    frame: a searched start's residual is search noise, not a correction.  Other methods: ``x``."""
+    """``x`` (31,) or (n, 31) with its limbs' off-activity-space residual removed, for the hybrid
+    dispersion (:class:`tracker.hybrid.HybridDynamics`), which hands the start's residual on from
+    frame to frame: a searched start's residual is search noise, not a correction (also for a
+    re-initialisation's 4000-particle search: keeping its residual left hybrid runs on
+    combo-s16-blackout at 1.60 x the undisturbed runs' error in frames 60-80 over 10 seeds,
+    against 1.29 without).  Other methods: ``x``."""
     if not hasattr(dyn, "residual"):
         return x
     x = np.array(x, float)
-    x[B.LIMB_INDEX] -= dyn.residual(x[None])[0]
-    return x
+    one = x.ndim == 1
+    x = np.atleast_2d(x)
+    x[:, B.LIMB_INDEX] -= dyn.residual(x)
+    return x[0] if one else x
 
 
 def _auto_start(sequence, config: RunConfig, bank, rng):

@@ -115,6 +115,34 @@ class AnnealedPF:
         self.dynamics.reset(x0)
         self.x, self.labels = self.dynamics.initial(x0, self.n_particles, self.rng)
 
+    def start_from(self, particles: np.ndarray, weights: np.ndarray | None = None,
+                   estimate: np.ndarray | None = None) -> None:
+        """Start from a weighted particle set, e.g. the last population of a search
+        (:func:`tracker.init.reinitialise`), rather than from one point.
+
+        The filter's ``n_particles`` are drawn from ``particles`` (M, 31) by
+        ``weights`` (M,) (uniform when omitted; normalised here) with the
+        filter's resampling scheme, so the hypotheses the set holds survive
+        into the first frame.  The dynamics are reset as by :meth:`start`
+        with ``estimate`` (31,) (default: the weighted mean of the set) as
+        the previous frames' estimate, and give the labels (``initial``: the
+        HMM methods draw them uniformly).
+        """
+        x = np.asarray(particles, float)
+        if x.ndim != 2 or x.shape[0] < 1 or not np.all(np.isfinite(x)):
+            raise ValueError(f"start_from: particles must be a finite (M, D) array with M >= 1, got shape {x.shape}")
+        if weights is None:
+            W = np.full(x.shape[0], 1.0 / x.shape[0])
+        else:
+            W = np.asarray(weights, float)
+            if W.shape != (x.shape[0],) or not np.all(np.isfinite(W)) or W.min() < 0 or W.sum() <= 0:
+                raise ValueError(f"start_from: weights must be ({x.shape[0]},) finite, >= 0, not all zero")
+            W = W / W.sum()
+        x0 = weighted_mean(x, W) if estimate is None else np.asarray(estimate, float)
+        self.dynamics.reset(x0)
+        _, self.labels = self.dynamics.initial(x0, self.n_particles, self.rng)
+        self.x = x[self.resample(W, self.n_particles, self.rng)].copy()
+
     def step(self, loglik) -> FrameResult:
         """Filter one frame with log-likelihood function ``loglik``."""
         if self.x is None:

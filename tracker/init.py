@@ -42,7 +42,15 @@ known, the pose is not):
 :func:`reinitialise` runs the same search around the *last good estimate* of
 a track that was lost (:mod:`tracker.health` says when): the hull is searched
 within ``radius_m`` of where that estimate was, the heading is its yaw (with
-a spread), and its own limbs join the bank.
+a spread), and its own limbs join the bank.  A re-initialisation searches with
+:data:`REINIT_PARTICLES` particles a layer (0.4-0.7 s on one core), ten times
+the start's 400: on the reappearance frame of ``combo-s16-blackout`` (15
+restarts, apf/hmm/hybrid x 5 seeds) 400 particles left the estimate 27-36 mm
+off on average (up to 73 mm, a wrist 316 mm off: an arm swung the wrong way),
+4000 left it 21-27 mm (at most 37) and 8000 21-22 mm; in whole runs 8000
+recovered no better than 4000.  Both return the search's last population and
+its weights (:attr:`InitResult.particles`, :attr:`InitResult.weights`), which a
+filter can restart from (:meth:`tracker.apf.AnnealedPF.start_from`).
 
 Everything is vectorised over grid cells x heights x cameras (the hull) and
 over particles (the search, through :func:`tracker.weighting.log_weights`).
@@ -66,7 +74,8 @@ from tracker.weighting import DEFAULT_TERMS, Evidence, log_weights
 
 __all__ = ["TORSO_HEIGHTS_M", "Hull", "InitResult", "locate", "heading_from_motion", "standing_height",
            "head_above_pelvis", "pelvis_height",
-           "limb_bank", "initial_spread", "GROUPS", "SCHEDULE", "anneal_pose", "auto_start", "reinitialise"]
+           "limb_bank", "initial_spread", "GROUPS", "SCHEDULE", "REINIT_PARTICLES", "anneal_pose", "auto_start",
+           "reinitialise"]
 
 #: heights (m above the floor) at which the hull is sampled: the torso of an adult
 TORSO_HEIGHTS_M = (0.95, 1.05, 1.15, 1.25, 1.35)
@@ -112,6 +121,13 @@ class InitResult:
         Weighting-function evaluations of the search.
     best_loglik : (L,) ndarray
         Best log-likelihood per search layer.
+    particles : (N, 31) ndarray or None
+        The search's last population (m, rad): a filter can start from it
+        (:meth:`tracker.apf.AnnealedPF.start_from`) and still choose between
+        the hypotheses it holds (an arm forward or back), which ``estimate``
+        alone has decided.
+    weights : (N,) ndarray or None
+        Their normalised weights on the frame (sum 1).
     """
 
     estimate: np.ndarray
@@ -120,6 +136,8 @@ class InitResult:
     seconds: float
     evaluations: int
     best_loglik: np.ndarray = field(default_factory=lambda: np.zeros(0))
+    particles: np.ndarray | None = None
+    weights: np.ndarray | None = None
 
     def to_dict(self) -> dict:
         """JSON-ready summary (no arrays but the root position)."""
@@ -311,12 +329,15 @@ GROUPS = {
 #: default search schedule: (group of :data:`GROUPS`, layers), in order
 SCHEDULE = (("all", 4), ("torso", 4), ("legs", 6), ("arms", 5), ("all", 5))
 
+#: particles per layer of a re-initialisation's search (:func:`reinitialise`)
+REINIT_PARTICLES = 4000
+
 
 def anneal_pose(model: B.BodyModel, evidence: Evidence, root_xy, yaw, bank: np.ndarray,
                 rng: np.random.Generator, *, n_particles: int = 400, schedule=SCHEDULE,
                 survival: float = 0.5, shrink: float = 0.75, height_m: float | None = None,
                 centre: np.ndarray | None = None, sd: np.ndarray | None = None,
-                terms: tuple = DEFAULT_TERMS, resampling: str = "systematic"):
+                terms: tuple = DEFAULT_TERMS, resampling: str = "systematic", return_particles: bool = False):
     """Annealed, partitioned search for the pose of one frame (module docs, step 3).
 
     Every layer weights the particles on the frame's weighting function,
@@ -355,12 +376,18 @@ def anneal_pose(model: B.BodyModel, evidence: Evidence, root_xy, yaw, bank: np.n
         Weighting-function terms (:data:`tracker.weighting.TERMS`).
     resampling : str
         Scheme of :mod:`tracker.resampling`.
+    return_particles : bool
+        Also return the last layer's population and its weights.
 
     Returns
     -------
     estimate : (31,) ndarray
     best : (L,) ndarray
         Best log-likelihood per layer (L = total layers of ``schedule``).
+    particles : (N, 31) ndarray
+        Only with ``return_particles``: the last layer's particles.
+    weights : (N,) ndarray
+        Only with ``return_particles``: their normalised weights.
     """
     if n_particles < 1:
         raise ValueError(f"anneal_pose: need n_particles >= 1, got {n_particles}")
@@ -404,7 +431,10 @@ def anneal_pose(model: B.BodyModel, evidence: Evidence, root_xy, yaw, bank: np.n
     # the mean of the best particles: the last population may still hold two
     # modes (a limb forward or back), whose plain mean is neither
     top = np.argsort(-W)[:max(1, N // 10)]
-    return weighted_mean(x[top], W[top] / W[top].sum()), best
+    est = weighted_mean(x[top], W[top] / W[top].sum())
+    if return_particles:
+        return est, best, x, W
+    return est, best
 
 
 def _hull_track(evidences, near=None, radius_m=None) -> tuple[list, list]:
@@ -451,16 +481,17 @@ def auto_start(model: B.BodyModel, evidences, rng: np.random.Generator, bank: np
     xy, idx = _hull_track(evidences[1:], near=first.xy, radius_m=0.5)
     yaw = heading_from_motion(np.array([first.xy] + xy)) if len(idx) == len(evidences) - 1 else None
     bank = limb_bank() if bank is None else bank
-    est, best = anneal_pose(model, evidences[0], first.xy, yaw, bank, rng, n_particles=n_particles,
-                            schedule=schedule, survival=survival, terms=terms, height_m=pelvis_height(model, first))
+    est, best, x, W = anneal_pose(model, evidences[0], first.xy, yaw, bank, rng, n_particles=n_particles,
+                                  schedule=schedule, survival=survival, terms=terms,
+                                  height_m=pelvis_height(model, first), return_particles=True)
     return InitResult(estimate=est, root_xy=first.xy, yaw_prior=yaw, seconds=time.perf_counter() - t0,
-                      evaluations=n_particles * best.size, best_loglik=best)
+                      evaluations=n_particles * best.size, best_loglik=best, particles=x, weights=W)
 
 
 def reinitialise(model: B.BodyModel, evidence: Evidence, last_good: np.ndarray, rng: np.random.Generator,
                  bank: np.ndarray | None = None, *, radius_m: float = 1.5, yaw_sd: float = 0.35,
-                 n_particles: int = 400, schedule=SCHEDULE, survival: float = 0.5,
-                 terms: tuple = DEFAULT_TERMS) -> InitResult | None:
+                 n_particles: int | None = None, schedule=SCHEDULE, survival: float = 0.5,
+                 shrink: float = 0.75, terms: tuple = DEFAULT_TERMS) -> InitResult | None:
     """Start again around the last good estimate (module docs).
 
     Parameters
@@ -473,13 +504,19 @@ def reinitialise(model: B.BodyModel, evidence: Evidence, last_good: np.ndarray, 
         Half-width of the hull search box round ``last_good``, m.
     yaw_sd : float
         Spread of the heading round ``last_good``'s yaw, rad.
+    n_particles : int, optional
+        Particles a layer of the search (default :data:`REINIT_PARTICLES`).
+    schedule, survival, shrink, terms
+        The search (:func:`anneal_pose`).
 
     Returns
     -------
     InitResult or None
-        None when nobody is within ``radius_m`` of the last good estimate.
+        None when nobody is within ``radius_m`` of the last good estimate;
+        else with the search's last population and weights.
     """
     t0 = time.perf_counter()
+    n_particles = REINIT_PARTICLES if n_particles is None else int(n_particles)
     last_good = np.asarray(last_good, float)
     if last_good.shape != (B.N_DOF,) or not np.all(np.isfinite(last_good)):
         raise ValueError(f"reinitialise: last_good must be a finite ({B.N_DOF},) configuration")
@@ -490,8 +527,10 @@ def reinitialise(model: B.BodyModel, evidence: Evidence, last_good: np.ndarray, 
     bank = np.concatenate([bank, last_good[B.LIMB_INDEX][None]])
     sd = initial_spread(bank)
     sd[3] = yaw_sd
-    est, best = anneal_pose(model, evidence, hull.xy, float(last_good[3]), bank, rng, n_particles=n_particles,
-                            schedule=schedule, survival=survival, centre=last_good, sd=sd, terms=terms,
-                            height_m=pelvis_height(model, hull))
+    est, best, x, W = anneal_pose(model, evidence, hull.xy, float(last_good[3]), bank, rng,
+                                  n_particles=n_particles, schedule=schedule, survival=survival, shrink=shrink,
+                                  centre=last_good,
+                                  sd=sd, terms=terms, height_m=pelvis_height(model, hull), return_particles=True)
     return InitResult(estimate=est, root_xy=hull.xy, yaw_prior=float(last_good[3]),
-                      seconds=time.perf_counter() - t0, evaluations=n_particles * best.size, best_loglik=best)
+                      seconds=time.perf_counter() - t0, evaluations=n_particles * best.size, best_loglik=best,
+                      particles=x, weights=W)

@@ -93,3 +93,54 @@ def test_blackout_triggers_exactly_one_reinitialisation_logged_in_the_run_file(b
     plain = run_tracking(path, tmp_path / "plain.mcap", method="apf", particles=20, layers=3, seed=1, sequence=seq)
     assert "reinit_frames" not in plain
     assert not any(f.get("reinit") for f in read_run(tmp_path / "plain.mcap").frames)
+
+
+def test_recovery_check_stays_under_is_stricter_than_the_first_good_frame():
+    """tools/recovery_check.py: ``stays_s`` is the time from which the error stays under the limit to
+    the end of the activity, ``recovered_s`` only the first frame under it."""
+    import sys
+
+    from tests.conftest import ROOT
+
+    sys.path.insert(0, str(ROOT / "tools"))
+    try:
+        from recovery_check import activity_end, stays_under
+    finally:
+        sys.path.remove(str(ROOT / "tools"))
+    e = np.array([50, 10, 40, 12, 11, 10, 60.0])
+    assert stays_under(e, 30.0, 1, 6, 10.0) == pytest.approx(0.2)       # frames 3-5 under: from 0.2 s
+    assert stays_under(e, 30.0, 1, 7, 10.0) is None                       # the last frame is over
+    assert stays_under(e, 30.0, 3, 6, 10.0) == 0.0
+    lim = np.array([0, 0, 50, 10, 20, 20, 0.0])                           # per-frame limits (a reference)
+    assert stays_under(e, lim, 1, 6, 10.0) == pytest.approx(0.3)
+    assert activity_end(["walk"] * 4 + ["jog"] * 3, 1) == 4
+    assert activity_end(["walk"] * 4, 0) == 4
+
+
+def test_recovery_check_reports_both_figures_and_a_reference(blackout_seq, tmp_path, capsys):
+    import sys
+
+    from bpfsim.commands.track import run_tracking
+    from tests.conftest import ROOT
+
+    path, seq = blackout_seq
+    run_tracking(path, tmp_path / "apf-recover-seed1.mcap", method="apf", particles=20, layers=3, seed=1,
+                 sequence=seq, recover=True)
+    ref = tmp_path / "ref"
+    ref.mkdir()
+    run_tracking(path, ref / "apf-gt-seed1.mcap", method="apf", particles=20, layers=3, seed=1, sequence=seq)
+    sys.path.insert(0, str(ROOT / "tools"))
+    try:
+        import recovery_check
+    finally:
+        sys.path.remove(str(ROOT / "tools"))
+    r = recovery_check.check(str(tmp_path / "apf-recover-seed1.mcap"), reference=str(ref))
+    assert r["reinit_frames"] == [START + FRAMES]
+    assert r["walk_end"] == recovery_check.activity_end(list(seq.labels), START - 1) > START + FRAMES
+    for k in ("pre_mm", "recovered_s", "stays_s", "post_mm", "ref_post_mm", "post_ratio", "stays_ref_s"):
+        assert k in r
+    if r["stays_s"] is not None:
+        assert r["recovered_s"] is not None and r["stays_s"] >= r["recovered_s"]
+    assert recovery_check.main([str(tmp_path / "apf-recover-seed1.mcap"), "--reference", str(ref), "--table"]) == 0
+    out = capsys.readouterr().out
+    assert "stays_s=" in out and "apf: runs=1" in out and "stays_ref_1s=" in out
