@@ -352,12 +352,13 @@ def test_demo_renders_the_mesh():
 
 @pytest.mark.parametrize("mesh, cones", [("fig1-walk-mesh", "fig1-walk"), ("fig23-combo-mesh", "fig23-combo")])
 def test_mesh_experiments_match_their_cone_twins(mesh, cones):
-    """The paper's pair with the cone twin's budgets, seeds and training; only the scene's body differs."""
+    """The paper's pair (and the root-velocity and leaky-residual runs beyond it) with the cone twin's
+    budgets, seeds and training; only the scene's body differs."""
     from bpfsim.experiment import load_experiment
 
     a, b = load_experiment(SCENES / f"{mesh}.toml"), load_experiment(SCENES / f"{cones}.toml")
     twin = {r.label: r for r in b.runs}
-    assert [r.label for r in a.runs] == ["apf-diag", "hmm-diag"]
+    assert [r.label for r in a.runs] == ["apf-diag", "hmm-diag", "hmm-diag-vel", "hybrid-diag-vel-decay"]
     for r in a.runs:
         assert r == twin[r.label]
     assert a.seeds == b.seeds == (1, 2, 3, 4, 5) and a.models == b.models
