@@ -119,6 +119,8 @@ File format
                                 #   evidence alone, tracker/init.py)
     recover = true              # optional: hold while hidden, re-initialise when lost (tracker/health.py;
                                 #   default false)
+    state_drift = true          # optional, hmm and hybrid, beyond the paper: the prediction moves the root's
+                                #   height and heading by the new HMM state's mean change (default false)
     residual_decay = 0.95       # optional, hybrid only, beyond the paper: factor on the off-activity-space
                                 #   residual handed from frame to frame (tracker/hybrid.py; default 1)
     root_velocity_s = 0.33      # optional, beyond the paper: predict the root's ground position at the
@@ -208,6 +210,7 @@ class RunSpec:
     recover: bool = False
     root_velocity_s: float = 0.0
     residual_decay: float = 1.0
+    state_drift: bool = False
     budget_of: str | None = None       # [budget]: the [[run]] label this run was expanded from
 
 
@@ -468,7 +471,8 @@ def parse_experiment(text: str, path, output: Path | None = None) -> Experiment:
     for k, r in enumerate(runs_raw):
         t = _Table(path, f"run[{k}]", r)
         t.check_keys({"label", "method", "particles", "layers", "survival", "terms", "noise_cov", "refine_layers",
-                      "subject_mean", "init", "recover", "root_velocity_s", "residual_decay"})
+                      "subject_mean", "init", "recover", "root_velocity_s", "residual_decay",
+                      "state_drift"})
         label = t.name("label")
         if label in labels:
             raise t.error("label", f"{label!r} is used by an earlier run; labels must be distinct")
@@ -500,6 +504,9 @@ def parse_experiment(text: str, path, output: Path | None = None) -> Experiment:
         if "residual_decay" in t.data and method != "hybrid":
             raise t.error("residual_decay", f"applies to method 'hybrid' only, not {method!r}")
         decay = t.number("residual_decay", 1.0, lo=0.0, open_=False)
+        if "state_drift" in t.data and method not in ("hmm", "hybrid"):
+            raise t.error("state_drift", f"applies to methods 'hmm' and 'hybrid' only, not {method!r}")
+        drift = t.get("state_drift", (bool,), False)
         if decay > 1.0:
             raise t.error("residual_decay", f"must be a number in [0, 1], got {decay}")
         if method == "hybrid" and refine >= layers:
@@ -512,7 +519,7 @@ def parse_experiment(text: str, path, output: Path | None = None) -> Experiment:
                        terms=terms, noise_cov=noise_cov, refine_layers=refine,
                        subject_mean=_subject_mean(t), init=init, recover=recover,
                        root_velocity_s=t.number("root_velocity_s", 0.0, lo=0.0, open_=False),
-                       residual_decay=decay)
+                       residual_decay=decay, state_drift=drift)
         if budget is None:
             runs.append(spec)
             continue
@@ -1007,7 +1014,8 @@ class TrackJob:
                          seed=self.seed, models=str(models.dir) if models else None, terms=r.terms,
                          noise_cov=r.noise_cov, refine_layers=r.refine_layers, subject_mean=r.subject_mean,
                          subject_clips=self.subject_clips, init=r.init, recover=r.recover,
-                         root_velocity_s=r.root_velocity_s, residual_decay=r.residual_decay)
+                         root_velocity_s=r.root_velocity_s, residual_decay=r.residual_decay,
+                         state_drift=r.state_drift)
 
 
 class RunsFailed(RuntimeError):

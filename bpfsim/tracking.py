@@ -109,6 +109,7 @@ class RunConfig:
     recover: bool = False              # hold while the person is absent, re-initialise when lost (tracker.health)
     root_velocity_s: float = 0.0       # beyond the paper: window, s, of the root's velocity prediction (tracker.motion); 0: off
     residual_decay: float = 1.0        # hybrid: factor on the off-activity-space residual handed to the next frame
+    state_drift: bool = False          # hmm, hybrid: add each HMM state's mean omega' change (height, heading)
 
     def __post_init__(self):
         if self.method not in METHODS and not is_plugin(self.method):
@@ -144,6 +145,11 @@ class RunConfig:
             raise ValueError(f"residual_decay must lie in [0, 1], got {self.residual_decay!r}")
         if self.residual_decay != 1.0 and self.method != "hybrid":
             raise ValueError(f"residual_decay applies to method 'hybrid' only, not {self.method!r}")
+        if not isinstance(self.state_drift, (bool, np.bool_)):
+            raise ValueError(f"state_drift must be true or false, got {self.state_drift!r}")
+        object.__setattr__(self, "state_drift", bool(self.state_drift))
+        if self.state_drift and self.method not in ("hmm", "hybrid"):
+            raise ValueError(f"state_drift applies to methods 'hmm' and 'hybrid' only, not {self.method!r}")
 
 
 @dataclass
@@ -358,7 +364,12 @@ def _method_dynamics(config: RunConfig, sequence, training_P):
     # tracked ones; with no MoCap of the person, the training population's (bpfsim.training).
     mean = subject_mean_for(config, sequence, models)
     rate = 1.0 / (config.subject_adapt_s * float(sequence.fps)) if config.subject_mean == "adaptive" else None
-    hmm = HMMDynamics.from_models(models, subject_mean=mean, noise_cov=config.noise_cov, adapt_rate=rate)
+    drift = None
+    if config.state_drift:                 # beyond the paper: the states' omega' drift (tracker.activity)
+        from bpfsim.training import state_drift_tables
+
+        drift = state_drift_tables(config.models, models)
+    hmm = HMMDynamics(models, subject_mean=mean, noise_cov=config.noise_cov, adapt_rate=rate, drift=drift)
     if config.method == "hybrid":
         from tracker.hybrid import HybridDynamics
 

@@ -59,6 +59,7 @@ from __future__ import annotations
 import glob
 import hashlib
 import io
+import json
 import os
 from pathlib import Path
 from typing import Callable
@@ -447,6 +448,54 @@ def default_dispersion(models_dir=None, scenes_dir=DEFAULT_SCENES, fps: float = 
     return cached_array("default-P", paths + [Path(scenes_dir) / "index.toml"], f"fps={float(fps)!r}",
                         lambda: estimate_P([clip_configurations(load_training_clip(p, fps)) for p in paths]),
                         cache=cache)
+
+
+#: the moving average removed from the training clips' omega' changes before the states'
+#: means are taken (:func:`tracker.activity.state_drift`): turns and slopes, not strides, s
+DRIFT_DETREND_S = 1.0
+
+
+def state_drift_tables(models_dir, models=None, scenes_dir=DEFAULT_SCENES, cache: bool | Path = True) -> dict:
+    """Each model's per-state omega' drift (:func:`tracker.activity.state_drift`) from the clips its
+    manifest names, found in ``scenes_dir`` and fitted as at training; cached on disk.
+
+    Returns ``{activity: (K, 9) ndarray}``.
+
+    Raises
+    ------
+    ValueError
+        The manifest names no clips for a model, or a clip is not in ``scenes_dir``.
+    """
+    from tracker.activity import ActivityModels, state_drift
+
+    models_dir = Path(models_dir)
+    models = ActivityModels.load(models_dir) if models is None else models
+    manifest = models_dir / "manifest.json"
+    clips = json.loads(manifest.read_text()).get("clips") or {}
+    detrend = max(1, int(round(DRIFT_DETREND_S * models.fps)))
+    out = {}
+    for act, hmm in models.hmms.items():
+        names = clips.get(act) or []
+        if not names:
+            raise ValueError(f"{manifest}: no training clips listed for model {act!r}: its state drift cannot be computed")
+        paths = []
+        for name in names:
+            found = sorted(p for p in Path(scenes_dir).glob(f"{name}.*") if p.suffix.lower() in (".amc", ".bvh"))
+            if not found:
+                raise ValueError(f"{manifest}: training clip {name} of model {act!r} is not in {scenes_dir}")
+            paths.append(found[0])
+
+        def compute(paths=paths, hmm=hmm):
+            from bpfsim.bodyfit import clip_configurations
+
+            configs = [clip_configurations(load_training_clip(p, fps=models.fps)) for p in paths]
+            return state_drift(models.space, hmm, configs, [clip_subject(p) for p in paths], detrend)
+
+        from importlib.util import find_spec
+
+        inputs = [manifest, *sorted(models_dir.glob("*.npz")), *paths, Path(find_spec("tracker.activity").origin)]
+        out[act] = cached_array(f"drift-{act}", inputs, f"state-drift detrend={detrend}", compute, cache)
+    return out
 
 
 def default_cache_dir() -> Path:

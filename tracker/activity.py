@@ -129,6 +129,8 @@ __all__ = [
     "ActivityModels",
     "HMMDynamics",
     "fit_activity_models",
+    "state_drift",
+    "DRIFT_INDEX",
 ]
 
 N_OMEGA = len(OMEGA_INDEX)
@@ -975,6 +977,60 @@ def fit_activity_models(configs_by_activity: dict, subjects_by_activity: dict, *
                           P_omega_by_activity=P_by)
 
 
+#: omega' elements a state's drift moves: the root's height and the heading (yaw), the two that
+#: swing with the stride; the ground position is left to the random walk (or tracker.motion)
+DRIFT_INDEX = np.array([2, 3])
+
+
+def state_drift(space: "ActivitySpace", hmm: "ActivityHMM", configs, subjects, detrend_frames: int) -> np.ndarray:
+    """Each state's mean per-frame change of omega' in the training clips, (K, 9) (beyond the paper).
+
+    The paper predicts omega' by a random walk.  But the root's height bobs and
+    the pelvis turns from side to side with every stride (jogging: about
+    +-15 degrees), phase-locked to the limbs, so the state the HMM synthesis
+    moves a particle to also says how omega' is moving.  For every training
+    clip the states are decoded (Viterbi, :meth:`ActivityHMM.hmm_`'s
+    ``predict``) from its features; each frame-to-frame change of omega'
+    (angles wrapped), minus its centred moving average over ``detrend_frames``
+    (what turns and slopes of that clip add, not the stride), is credited to
+    the state of the later frame, and every state's mean is taken.  Only
+    :data:`DRIFT_INDEX` is kept; a state no frame decodes to gets zero.
+
+    Parameters
+    ----------
+    configs : list of (F_k, 31) ndarray
+        The model's training configurations (m, rad), one array per clip.
+    subjects : list of str
+        Each clip's subject (its mean is ``space.subject_means_[subject]``).
+    detrend_frames : int
+        Moving-average width, frames (>= 1; 1: no detrending).
+    """
+    from scipy.ndimage import uniform_filter1d
+
+    if len(configs) != len(subjects) or not configs:
+        raise ValueError(f"state_drift: {len(configs)} clips and {len(subjects)} subjects")
+    if not isinstance(detrend_frames, (int, np.integer)) or detrend_frames < 1:
+        raise ValueError(f"detrend_frames must be an int >= 1, got {detrend_frames!r}")
+    K = hmm.n_states
+    total, count = np.zeros((K, N_OMEGA)), np.zeros(K)
+    for c, subj in zip(configs, subjects):
+        c = np.asarray(c, float)
+        if c.shape[0] < 2:
+            continue
+        f = space.transform(c[:, LIMB_INDEX], space.subject_means_[str(subj)])
+        states = hmm.hmm_.predict(f)
+        d = np.diff(c[:, OMEGA_INDEX], axis=0)
+        d[:, 3:] = (d[:, 3:] + np.pi) % (2 * np.pi) - np.pi
+        if detrend_frames > 1:
+            d = d - uniform_filter1d(d, size=int(detrend_frames), axis=0, mode="nearest")
+        np.add.at(total, states[1:], d)
+        np.add.at(count, states[1:], 1.0)
+    drift = np.zeros((K, N_OMEGA))
+    seen = count > 0
+    drift[np.ix_(seen, DRIFT_INDEX)] = total[np.ix_(seen, DRIFT_INDEX)] / count[seen, None]
+    return drift
+
+
 # --------------------------------------------------------------------------- dispersion
 
 
@@ -1049,7 +1105,7 @@ class HMMDynamics:
     """
 
     def __init__(self, models: ActivityModels, subject_mean, noise_cov: str = "full",
-                 adapt_rate: float | None = None):
+                 adapt_rate: float | None = None, drift: dict | None = None):
         self.models = models
         self.space = models.space
         self.model_names = models.names
@@ -1073,6 +1129,18 @@ class HMMDynamics:
             self._cum_A.append(cum)
             self._banks.append(_GaussianBank(h.means_, h.covars_))
         self._history = None
+        # state drift (beyond the paper): (M, K, 9) mean omega' change per frame of each model's states
+        self.drift = None
+        if drift is not None:
+            missing = [n for n in self.model_names if n not in drift]
+            if missing:
+                raise ValueError(f"drift: no table for model(s) {missing}")
+            D = [np.asarray(drift[n], float) for n in self.model_names]
+            for n, d, h in zip(self.model_names, D, models.hmms.values()):
+                if d.shape != (h.n_states, N_OMEGA) or not np.all(np.isfinite(d)):
+                    raise ValueError(f"drift[{n!r}] must be a finite ({h.n_states}, {N_OMEGA}) array, got {d.shape}")
+            self.drift = D
+        self._states = None
 
     @classmethod
     def from_models(cls, models: ActivityModels, subject_mean, noise_cov: str = "full",
@@ -1162,6 +1230,10 @@ class HMMDynamics:
         # each particle's omega' noise comes from the model it now belongs to
         noise = np.einsum("nij,nj->ni", self._P_chol[labels_new], rng.standard_normal((n, N_OMEGA)))
         omega_new = omega + math.sqrt(scale) * noise
+        if r == R and self.drift is not None:       # the new state's typical change of omega' this frame
+            for m in range(len(self.model_names)):
+                idx = labels_new == m
+                omega_new[idx] += self.drift[m][self._states[idx]]
         self._last_labels = np.asarray(labels_new)
         return self.space.from_features(np.concatenate([omega_new, f_new], axis=1), self.subject_mean), labels_new
 
@@ -1173,6 +1245,7 @@ class HMMDynamics:
         eps = rng.standard_normal((n, d))
         f_prev2 = self.space.to_features(self._history[-2][None], self.subject_mean)[:, N_OMEGA:]
         f_new = np.empty((n, d))
+        states = np.zeros(n, dtype=int)
         for m in range(M):
             idx = np.nonzero(labels == m)[0]
             if idx.size == 0:
@@ -1183,6 +1256,8 @@ class HMMDynamics:
             state = np.argmax(v[None] + bank.logpdf(f[idx]), axis=1)                 # (n_m,)
             nxt = np.minimum((self._cum_A[m][state] < u[idx, None]).sum(axis=1), len(v) - 1)
             f_new[idx] = bank.means[nxt] + np.einsum("nij,nj->ni", bank.chol[nxt], eps[idx])
+            states[idx] = nxt
+        self._states = states
         return f_new, labels
 
     def _anneal(self, f: np.ndarray, scale: float, rng: np.random.Generator):

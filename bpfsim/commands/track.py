@@ -53,6 +53,10 @@ def add_parser(sub) -> None:
     p.add_argument("--residual-decay", type=float, default=1.0, metavar="D",
                    help="hybrid, beyond the paper: factor on the off-activity-space limb residual handed from "
                         "one frame's estimate to the next (tracker/hybrid.py; default 1: all of it)")
+    p.add_argument("--state-drift", action="store_true",
+                   help="hmm and hybrid, beyond the paper: at the temporal prediction, move each particle's root "
+                        "height and heading by its new HMM state's mean change per frame in the training clips "
+                        "(tracker/activity.py state_drift; default off: a random walk as in the paper)")
     p.add_argument("--seed", type=int, default=None, help="random seed (drawn and recorded if omitted)")
     p.add_argument("--frames", type=int_at_least(1), default=None, help="track only the first N frames")
     p.add_argument("-o", "--output", type=Path, required=True, help="run MCAP to write")
@@ -66,7 +70,7 @@ def run_tracking(sequence_path: Path, output: Path, method: str = "apf", models:
                  frames: int | None = None, quiet: bool = True, sequence=None, config=None,
                  terms=None, noise_cov: str = "full", refine_layers: int = 2, subject_clips=(),
                  subject_mean: str = "auto", init: str = "gt", recover: bool = False,
-                 root_velocity_s: float = 0.0, residual_decay: float = 1.0) -> dict:
+                 root_velocity_s: float = 0.0, residual_decay: float = 1.0, state_drift: bool = False) -> dict:
     """Load -> track -> write; returns the run summary.
 
     ``sequence`` reuses a loaded sequence (:func:`bpfsim.seqio.read_sequence` or
@@ -90,7 +94,7 @@ def run_tracking(sequence_path: Path, output: Path, method: str = "apf", models:
                            models=str(models) if models else None, noise_cov=noise_cov,
                            subject_clips=tuple(str(c) for c in subject_clips or ()), subject_mean=subject_mean,
                            refine_layers=refine_layers, init=init, recover=recover,
-                           root_velocity_s=root_velocity_s, residual_decay=residual_decay,
+                           root_velocity_s=root_velocity_s, residual_decay=residual_decay, state_drift=state_drift,
                            terms=DEFAULT_TERMS if terms is None else terms)
     method, particles, layers, models = config.method, config.particles, config.layers, config.models
     from bpfsim.errors import InputError
@@ -151,6 +155,6 @@ def run(args) -> int:
                            noise_cov=args.noise_cov, refine_layers=args.refine_layers,
                            subject_clips=args.subject_clips or (), subject_mean=args.subject_mean,
                            init=args.init, recover=args.recover, root_velocity_s=args.root_velocity_s,
-                           residual_decay=args.residual_decay)
+                           residual_decay=args.residual_decay, state_drift=args.state_drift)
     print_json(summary)
     return 0

@@ -152,6 +152,8 @@ def test_unknown_key_names_file_and_key(tmp_path, text, key):
     (GOOD + "terms = []\n", "run[0].terms: must be a non-empty list"),
     (GOOD + 'noise_cov = "diag"\n', "run[0].noise_cov: must be one of ['full', 'diagonal'], got 'diag'"),
     (GOOD + "residual_decay = 0.9\n", "run[0].residual_decay: applies to method 'hybrid' only"),
+    (GOOD + "state_drift = true\n", "run[0].state_drift: applies to methods 'hmm' and 'hybrid' only"),
+    (GOOD + '[[run]]\nlabel = "b"\nmethod = "hmm"\nstate_drift = 1\n', "run[1].state_drift"),
     (GOOD + '[[run]]\nlabel = "b"\nmethod = "hybrid"\nresidual_decay = 1.5\n', "run[1].residual_decay: must be a number in [0, 1]"),
     (GOOD + '[figures]\nruns = ["b"]\n', "figures.runs: no [[run]] is labelled 'b' (labels: a)"),
     (GOOD + '[figures]\nruns = []\n', "figures.runs: must be a non-empty list of run labels"),
@@ -187,22 +189,24 @@ def test_shipped_budget_experiment():
 
 
 def test_shipped_experiment_files_parse():
+    paper = ["apf", "hmm", "apf-diag", "hmm-diag", "apf-cov", "hmm-cov"]
+    beyond = ["hybrid-diag", "hybrid-cov", "apf-diag-vel", "hmm-diag-vel", "hybrid-diag-vel",
+              "hybrid-diag-vel-decay", "hmm-diag-vel-drift", "hybrid-diag-vel-decay-drift"]
     for name, particles, hybrid in (("fig1-walk", 20, True), ("fig23-combo", 40, True),
                                     ("fig1-walk-degraded", 20, False)):
         exp = load_experiment(SCENES / f"{name}.toml")
         assert exp.name == name and exp.seeds == (1, 2, 3, 4, 5) and exp.output == Path("out") / name
-        extra = 2 if hybrid else 0         # hybrid-diag and hybrid-cov
-        vel = 4 if hybrid else 0           # apf-, hmm-, hybrid-diag-vel and hybrid-diag-vel-decay (beyond the paper)
-        assert [(r.method, r.particles, r.layers) for r in exp.runs] == \
-            [("apf", particles, 5), ("hmm", particles, 5)] * 3 + [("hybrid", particles, 5)] * extra + \
-            [(m, particles, 5) for m in ("apf", "hmm", "hybrid", "hybrid")][:vel]
-        assert [r.terms[-1] for r in exp.runs] == \
-            ["silhouette"] * 4 + ["coverage"] * 2 + ["silhouette", "coverage"][:extra] + ["silhouette"] * vel
-        assert [r.noise_cov for r in exp.runs] == \
-            ["full"] * 2 + ["diagonal"] * 2 + ["full"] * 2 + ["diagonal", "full"][:extra] + ["diagonal"] * vel
-        assert [r.root_velocity_s for r in exp.runs] == [0.0] * (6 + extra) + [0.33] * vel
-        assert [r.residual_decay for r in exp.runs] == [1.0] * (len(exp.runs) - (1 if hybrid else 0)) + \
-            [0.95] * (1 if hybrid else 0)
+        runs = {r.label: r for r in exp.runs}
+        assert list(runs) == paper + (beyond if hybrid else [])
+        assert all((r.particles, r.layers) == (particles, 5) for r in exp.runs)
+        assert [runs[k].method for k in paper] == ["apf", "hmm"] * 3
+        for k, r in runs.items():
+            assert r.method == k.split("-")[0]
+            assert r.terms[-1] == ("coverage" if k.endswith("-cov") else "silhouette")
+            assert r.noise_cov == ("full" if k in ("apf", "hmm", "apf-cov", "hmm-cov", "hybrid-cov") else "diagonal")
+            assert r.root_velocity_s == (0.33 if "-vel" in k else 0.0)
+            assert r.residual_decay == (0.95 if "-decay" in k else 1.0)
+            assert r.state_drift == k.endswith("-drift")
         # the figures show the paper's pair (and the hybrid where it runs)
         assert exp.figures.runs == ("apf-diag", "hmm-diag") + (("hybrid-diag",) if hybrid else ())
         assert exp.scene.is_file() and exp.pca_floor
