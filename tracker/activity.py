@@ -67,6 +67,9 @@ particle filtering".  Three layers, each usable on its own:
     the omega' covariance of the particle's model (see :class:`ActivityModels`).
     ``E[f_{t-2}]`` comes from the estimates passed to :meth:`HMMDynamics.end_frame`
     (the last two are kept; before two frames exist, ``x0`` stands in).
+    Beyond the paper, with ``drift`` tables (:func:`state_drift`) omega' also
+    moves by the new state's mean change per frame, ``omega'_t ~ N(omega'_{t-1}
+    + d_m[j'], P_m)``: the root's height and heading swing with the stride.
 
     *Annealing layers* (``r < R``, after resampling).  In every model the
     most likely active state is found for the two-step sequence
