@@ -358,7 +358,8 @@ def test_mesh_experiments_match_their_cone_twins(mesh, cones):
 
     a, b = load_experiment(SCENES / f"{mesh}.toml"), load_experiment(SCENES / f"{cones}.toml")
     twin = {r.label: r for r in b.runs}
-    assert [r.label for r in a.runs] == ["apf-diag", "hmm-diag", "hmm-diag-vel", "hybrid-diag-vel-decay"]
+    assert [r.label for r in a.runs] == ["apf-diag", "hmm-diag", "hmm-diag-vel", "hybrid-diag-vel-decay",
+                                         "hybrid-diag-vel-decay-drift"]
     for r in a.runs:
         assert r == twin[r.label]
     assert a.seeds == b.seeds == (1, 2, 3, 4, 5) and a.models == b.models
