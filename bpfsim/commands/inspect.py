@@ -61,6 +61,18 @@ def _mm(v) -> str:
     return "–" if v is None else f"{v:.1f} mm"
 
 
+def beyond_the_paper(cfg: dict) -> list[str]:
+    """The run's settings that go beyond the paper's method (bpfsim.tracking.RunConfig), as short phrases."""
+    out = []
+    if cfg.get("root_velocity_s"):
+        out.append(f"root velocity over {float(cfg['root_velocity_s']):g} s")
+    if cfg.get("residual_decay") not in (None, 1.0):
+        out.append(f"residual decay {float(cfg['residual_decay']):g}")
+    if cfg.get("state_drift"):
+        out.append("state drift")
+    return out
+
+
 def run(args) -> int:
     from bpfsim.cli import print_json
     from bpfsim.runlog import read_run, summarise
@@ -87,6 +99,9 @@ def run(args) -> int:
         budget += f" (last {cfg.get('refine_layers')} in the full space)"
     seed = f", seed {cfg['seed']}" if cfg.get("seed") is not None else ""
     print(f"method       {cfg.get('method')}{budget}{seed}")
+    extras = beyond_the_paper(cfg)
+    if extras:
+        print(f"settings     beyond the paper: {', '.join(extras)}")
     print(f"frames       {s['frames']}")
     if s["frames"]:
         print(f"error        mean {_mm(s['mean_mm'])}, median {_mm(s['median_mm'])}, max {_mm(s['max_mm'])}")

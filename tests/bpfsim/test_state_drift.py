@@ -42,3 +42,13 @@ def test_state_drift_is_refused_for_plain_apf():
 
     with pytest.raises(ValueError, match="state_drift"):
         RunConfig(method="apf", state_drift=True)
+
+
+def test_inspect_names_the_settings_beyond_the_paper():
+    from bpfsim.commands.inspect import beyond_the_paper
+    from bpfsim.experiment import with_defaults
+
+    assert beyond_the_paper(with_defaults({"method": "hmm"})) == []       # the paper's method, as recorded
+    assert beyond_the_paper({"method": "hybrid", "root_velocity_s": 0.33, "residual_decay": 0.95,
+                             "state_drift": True}) == ["root velocity over 0.33 s", "residual decay 0.95",
+                                                       "state drift"]
