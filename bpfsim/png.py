@@ -226,15 +226,20 @@ def decode_frame(datas, out: np.ndarray) -> np.ndarray:
     the images are inflated and unfiltered in one compiled call that runs
     without the GIL (see the module docs).
     """
-    N, H, W = out.shape
-    if out.dtype != np.uint8 or not out.flags.c_contiguous or not out.flags.writeable:
+    N = out.shape[0] if out.ndim == 3 else -1
+    if out.ndim != 3 or out.dtype != np.uint8 or not out.flags.c_contiguous or not out.flags.writeable:
         raise ValueError("decode_frame: out must be a writeable, C-contiguous uint8 (N, H, W) array")
     if len(datas) != N:
         raise ValueError(f"decode_frame: {len(datas)} PNGs for {N} images")
+    return _decode_chunks([_chunks(bytes(d)) for d in datas], out)
+
+
+def _decode_chunks(gots, out: np.ndarray) -> np.ndarray:
+    """:func:`decode_frame` of images whose chunks :func:`_chunks` has walked already (None: not taken)."""
+    N, H, W = out.shape
     status = np.zeros(N, np.int64)
     parts, starts, ends, pos = [], np.zeros(N, np.int64), np.zeros(N, np.int64), 0
-    for i, data in enumerate(datas):
-        got = _chunks(bytes(data))
+    for i, got in enumerate(gots):
         if got is None or got[:2] != (W, H) or W * H == 0:
             status[i] = 1
             continue
@@ -265,8 +270,7 @@ def decode(data: bytes, out: np.ndarray | None = None) -> np.ndarray | None:
     C-contiguous and writeable, else None is returned too; ``out`` is only
     written when the decode succeeds.
     """
-    data = bytes(data)
-    got = _chunks(data)
+    got = _chunks(bytes(data))
     if got is None:
         return None
     width, height, _ = got
@@ -274,4 +278,4 @@ def decode(data: bytes, out: np.ndarray | None = None) -> np.ndarray | None:
                             or not out.flags.writeable):
         return None
     img = np.empty((height, width), np.uint8) if out is None else out
-    return img if decode_frame((data,), img.reshape(1, height, width))[0] else None
+    return img if _decode_chunks([got], img.reshape(1, height, width))[0] else None

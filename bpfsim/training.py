@@ -466,6 +466,8 @@ def state_drift_tables(models_dir, models=None, scenes_dir=DEFAULT_SCENES, cache
     ValueError
         The manifest names no clips for a model, or a clip is not in ``scenes_dir``.
     """
+    from importlib.util import find_spec
+
     from tracker.activity import ActivityModels, state_drift
 
     models_dir = Path(models_dir)
@@ -490,8 +492,6 @@ def state_drift_tables(models_dir, models=None, scenes_dir=DEFAULT_SCENES, cache
 
             configs = [clip_configurations(load_training_clip(p, fps=models.fps)) for p in paths]
             return state_drift(models.space, hmm, configs, [clip_subject(p) for p in paths], detrend)
-
-        from importlib.util import find_spec
 
         inputs = [manifest, *sorted(models_dir.glob("*.npz")), *paths, Path(find_spec("tracker.activity").origin)]
         out[act] = cached_array(f"drift-{act}", inputs, f"state-drift detrend={detrend}", compute, cache)

@@ -59,34 +59,15 @@ __all__ = ["STATES", "FrameHealth", "HealthMonitor", "foreground_counts", "outsi
 STATES = ("ok", "absent", "suspect", "lost", "reappeared")
 
 
-def _count_foreground_impl(sil, counts):
-    """counts[c] = pixels of camera c's flat uint8 silhouette row ``sil[c]`` that are >= 128."""
-    for c in range(sil.shape[0]):
-        n = 0
-        for v in sil[c]:
-            n += v >> 7          # 1 for 128..255: a shift the compiler vectorises
-        counts[c] = n
-
-
-try:
-    import numba as _nb
-
-    # compiled and without the GIL: on a tracking run a reader thread decodes the next frames
-    # meanwhile, and NumPy's comparison + count (0.3-0.7 ms a frame there) handed it the GIL twice
-    _count_foreground = _nb.njit(cache=True, nogil=True)(_count_foreground_impl)
-except ImportError:  # pragma: no cover
-    _count_foreground = None
-
-
 def foreground_counts(evidence: Evidence) -> np.ndarray:
-    """Foreground pixels (silhouette >= 0.5) per camera, (C,) int."""
+    """Foreground pixels (silhouette >= 0.5) per camera, (C,) int.
+
+    One ``count_nonzero`` per camera: NumPy's ``count_nonzero`` along an axis
+    goes through a slow generic reduction (0.46 ms for 4 cameras at 656 x 490;
+    this way 0.08 ms).
+    """
     C = evidence.shape[0]
-    sil = evidence.sil.reshape(C, -1)
-    if _count_foreground is None:  # pragma: no cover
-        return np.array([np.count_nonzero(cam >= 128) for cam in sil], dtype=np.int64)
-    counts = np.empty(C, np.int64)
-    _count_foreground(sil, counts)
-    return counts
+    return np.array([np.count_nonzero(cam >= 128) for cam in evidence.sil.reshape(C, -1)], dtype=np.int64)
 
 
 def outside_share(model: B.BodyModel, x: np.ndarray, evidence: Evidence) -> float:

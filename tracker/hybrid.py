@@ -165,7 +165,7 @@ class HybridDynamics:
             if self.carry == "particle" or (self.carry == "estimate" and r < R):
                 rho = self.residual(x)
             elif self.carry == "estimate" and self._rho_estimate is not None:
-                rho = self._rho_estimate if self.carry_decay == 1.0 else self.carry_decay * self._rho_estimate
+                rho = self.carry_decay * self._rho_estimate          # 1.0 * rho is rho, bit for bit
             x_new, labels = self.hmm.disperse(x, labels, r - K, R - K, alpha, rng)
             if rho is not None:
                 x_new[:, LIMB_INDEX] += rho

@@ -491,7 +491,7 @@ def auto_start(model: B.BodyModel, evidences, rng: np.random.Generator, bank: np
 def reinitialise(model: B.BodyModel, evidence: Evidence, last_good: np.ndarray, rng: np.random.Generator,
                  bank: np.ndarray | None = None, *, radius_m: float = 1.5, yaw_sd: float = 0.35,
                  n_particles: int | None = None, schedule=SCHEDULE, survival: float = 0.5,
-                 shrink: float = 0.75, terms: tuple = DEFAULT_TERMS) -> InitResult | None:
+                 terms: tuple = DEFAULT_TERMS) -> InitResult | None:
     """Start again around the last good estimate (module docs).
 
     Parameters
@@ -506,7 +506,7 @@ def reinitialise(model: B.BodyModel, evidence: Evidence, last_good: np.ndarray, 
         Spread of the heading round ``last_good``'s yaw, rad.
     n_particles : int, optional
         Particles a layer of the search (default :data:`REINIT_PARTICLES`).
-    schedule, survival, shrink, terms
+    schedule, survival, terms
         The search (:func:`anneal_pose`).
 
     Returns
@@ -528,8 +528,7 @@ def reinitialise(model: B.BodyModel, evidence: Evidence, last_good: np.ndarray, 
     sd = initial_spread(bank)
     sd[3] = yaw_sd
     est, best, x, W = anneal_pose(model, evidence, hull.xy, float(last_good[3]), bank, rng,
-                                  n_particles=n_particles, schedule=schedule, survival=survival, shrink=shrink,
-                                  centre=last_good,
+                                  n_particles=n_particles, schedule=schedule, survival=survival, centre=last_good,
                                   sd=sd, terms=terms, height_m=pelvis_height(model, hull), return_particles=True)
     return InitResult(estimate=est, root_xy=hull.xy, yaw_prior=float(last_good[3]),
                       seconds=time.perf_counter() - t0, evaluations=n_particles * best.size, best_loglik=best,
