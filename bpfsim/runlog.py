@@ -541,12 +541,19 @@ def same_run(a: RunLog, b: RunLog, ignore=TIMING_FIELDS) -> list[str]:
     Compares the ``run`` record's config and seed, the frame count and every
     per-frame field except ``ignore`` (:data:`TIMING_FIELDS`: filter time per
     frame), exactly.  A byte comparison of run files is no reproducibility
-    check: the timing fields differ between identical runs.
+    check: the timing fields differ between identical runs.  A config recorded
+    before a setting existed counts as that setting at its default
+    (:func:`bpfsim.experiment.with_defaults`), as the experiments' run keys do.
     """
+    from bpfsim.experiment import with_defaults
+
     out = []
     for key in ("config", "seed", "model_names", "sequence"):
-        if a.run.get(key) != b.run.get(key):
-            out.append(f"run.{key}: {a.run.get(key)!r} != {b.run.get(key)!r}")
+        va, vb = a.run.get(key), b.run.get(key)
+        if key == "config":
+            va, vb = with_defaults(va), with_defaults(vb)
+        if va != vb:
+            out.append(f"run.{key}: {va!r} != {vb!r}")
     if len(a.frames) != len(b.frames):
         out.append(f"frames: {len(a.frames)} != {len(b.frames)}")
     for k, (fa, fb) in enumerate(zip(a.frames, b.frames)):

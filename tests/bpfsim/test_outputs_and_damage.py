@@ -207,6 +207,22 @@ def test_compare_same_ignores_only_the_timing_fields(regress_seq, run_file, tmp_
     assert "run.seed" in out and "estimate" in out
 
 
+def test_a_run_recorded_before_a_setting_existed_is_the_same_run(run_file):
+    """same_run fills settings a run file lacks with their defaults (as the experiments' run keys
+    do); a setting that differs still differs."""
+    import copy
+
+    from bpfsim.runlog import read_run, same_run
+
+    new = read_run(run_file)
+    old = copy.deepcopy(new)
+    for k in ("state_drift", "residual_decay", "root_velocity_s"):
+        old.run["config"].pop(k)
+    assert same_run(old, new) == []
+    new.run["config"]["residual_decay"] = 0.9
+    assert any("run.config" in d for d in same_run(old, new))
+
+
 def test_a_closed_pipe_ends_quietly(run_file):
     code = (f"import sys; from bpfsim.cli import main; sys.stdout.close = lambda: None; "
             f"sys.exit(main(['inspect', {str(run_file)!r}]))")
